@@ -1,0 +1,32 @@
+from setuptools import find_packages, setup
+
+# The pinned stack (DEVELOPERS.md). torch==2.13.0 resolves to the CPU wheel on the dev/CI machines.
+INSTALL_REQUIRES = [
+    "torch==2.13.0",
+    "warp-lang==1.19.0",
+    "newton==1.8.0",
+    "mujoco==3.17.0",
+    "mujoco-warp==3.17.0",
+    "rsl-rl-lib==5.5.1",
+    "numpy",
+    "scipy",
+    "gymnasium",
+    "opencv-python-headless",
+    "rerun-sdk",
+    "cma",
+    "matplotlib",
+    "tensorboard",
+    "onnx",
+    "onnxscript",
+]
+
+setup(
+    name="legged_badminton",
+    version="0.1.0",
+    description="Whole-body RL for badminton with legged manipulators on Newton (Warp)",
+    packages=find_packages(include=["legged_badminton", "legged_badminton.*"]),
+    python_requires=">=3.11",
+    install_requires=INSTALL_REQUIRES,
+    extras_require={"test": ["pytest", "pytest-timeout"]},
+    include_package_data=True,
+)
