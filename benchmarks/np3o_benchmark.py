@@ -1,0 +1,271 @@
+"""N-P3O vs PPO on the constrained point-mass benchmark (speed limit), several seeds.
+
+Methods (same network, same heteroscedastic std, same PPO hyper-parameters):
+  ppo       rsl-rl PPO, no constraint handling (the unconstrained reference return)
+  ppo_soft  rsl-rl PPO, reward minus ``penalty_weight * cost`` (same cost as N-P3O)
+  np3o      legged_badminton.algorithms.n_p3o:NP3O
+
+Each run trains through rsl-rl's plain OnPolicyRunner, then evaluates the deterministic (mean) policy for one
+full episode on every env. Writes ``<out>/np3o_benchmark.json`` and PNG curves ``<out>/n_p3o_*.png``
+(return, cost, violation rate, kappa, std spread; mean and min/max over seeds).
+
+    python benchmarks/np3o_benchmark.py                       # full comparison (CPU: a few minutes)
+    python benchmarks/np3o_benchmark.py --iterations 20 --seeds 0 --num-envs 128   # smoke run
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import os
+import sys
+import time
+from dataclasses import replace
+
+import torch
+
+from legged_badminton.errors import LeggedBadmintonError
+
+METHODS = ("ppo", "ppo_soft", "np3o")
+
+
+def base_train_cfg(method: str, num_steps_per_env: int = 24) -> dict:
+    algorithm = {
+        "class_name": "legged_badminton.algorithms.n_p3o:NP3O" if method == "np3o" else "PPO",
+        "learning_rate": 1e-3,
+        "num_learning_epochs": 5,
+        "num_mini_batches": 4,
+        "clip_param": 0.2,
+        "gamma": 0.99,
+        "lam": 0.95,
+        "value_loss_coef": 1.0,
+        "entropy_coef": 0.003,
+        "desired_kl": 0.01,
+        "schedule": "adaptive",
+        "max_grad_norm": 1.0,
+        "optimizer": "adamw",
+    }
+    if method == "np3o":
+        algorithm.update({"kappa_schedule": "constant", "cost_value_loss_coef": 1.0})
+    return {
+        "num_steps_per_env": num_steps_per_env,
+        "save_interval": 10**9,
+        "obs_groups": {"actor": ["policy"], "critic": ["policy"]},
+        "algorithm": algorithm,
+        "actor": {
+            "class_name": "MLPModel",
+            "hidden_dims": [64, 64],
+            "activation": "elu",
+            "obs_normalization": True,
+            "distribution_cfg": {"class_name": "HeteroscedasticGaussianDistribution", "init_std": 0.6, "std_type": "log"},
+        },
+        "critic": {"class_name": "MLPModel", "hidden_dims": [64, 64], "activation": "elu", "obs_normalization": True},
+    }
+
+
+def std_spread(policy, obs) -> tuple[float, float]:
+    """Mean and spread (std over envs) of the per-env mean action std of the state-dependent distribution."""
+    with torch.inference_mode():
+        policy(obs, stochastic_output=True)
+        per_env = policy.output_std.mean(-1)
+    return float(per_env.mean()), float(per_env.std())
+
+
+def evaluate(env, policy) -> dict:
+    """One full episode per env with the deterministic (mean) policy, from fresh resets."""
+    env._reset_envs(torch.ones(env.num_envs, dtype=torch.bool, device=env.device))
+    env._ep_return.zero_()
+    env._ep_cost.zero_()
+    env.pop_stats()
+    obs = env.get_observations()
+    with torch.inference_mode():
+        for _ in range(env.max_episode_length):
+            obs, _, _, _ = env.step(policy(obs))
+    return env.pop_stats()
+
+
+def run_one(method: str, seed: int, iterations: int, num_envs: int, penalty_weight: float, device: str,
+            kappa: float | None = None) -> dict:
+    from rsl_rl.runners import OnPolicyRunner
+
+    from legged_badminton.algorithms.benchmark_task import PointMassSpeedCfg, PointMassSpeedEnv
+
+    torch.manual_seed(seed)
+    env_cfg = PointMassSpeedCfg(num_envs=num_envs, soft_penalty_weight=penalty_weight if method == "ppo_soft" else 0.0)
+    if kappa is not None:
+        env_cfg.constraints = {n: replace(t, kappa_init=kappa, kappa_max=kappa) for n, t in env_cfg.constraints.items()}
+    env = PointMassSpeedEnv(env_cfg, device=device, seed=seed)
+    runner = OnPolicyRunner(env, base_train_cfg(method), log_dir=None, device=device)
+    alg = runner.alg
+
+    # Instrumentation only: keep the dict update() returns (the runner passes it to its logger, which is off here).
+    last_losses: dict = {}
+    original_update = alg.update
+
+    def recording_update():
+        out = original_update()
+        last_losses.clear()
+        last_losses.update(out)
+        return out
+
+    alg.update = recording_update
+
+    curves = {k: [] for k in ("episode_return", "violation_rate", "mean_cost", "kappa", "std_mean", "std_spread")}
+    t0 = time.time()
+    for it in range(iterations):
+        runner.learn(1, init_at_random_ep_len=(it == 0))
+        stats = env.pop_stats()
+        curves["episode_return"].append(stats["episode_return"] if stats["episodes"] else float("nan"))
+        curves["violation_rate"].append(stats["violation_rate"][0])
+        curves["mean_cost"].append(stats["mean_cost"][0])
+        curves["kappa"].append(float(alg.kappa[0]) if method == "np3o" else 0.0)
+        m, s = std_spread(alg.get_policy(), env.get_observations())
+        curves["std_mean"].append(m)
+        curves["std_spread"].append(s)
+    train_time = time.time() - t0
+    policy = runner.get_inference_policy(device=device)
+    final = evaluate(env, policy)
+    return {
+        "method": method,
+        "seed": seed,
+        "train_time_s": train_time,
+        "curves": curves,
+        "eval": {
+            "episode_return": final["episode_return"],
+            "violation_rate": final["violation_rate"][0],
+            "episode_cost": final["episode_cost"][0],
+        },
+        "last_update": {k: v for k, v in last_losses.items()},
+    }
+
+
+def summarize(runs: list[dict], tail: int) -> dict:
+    summary = {}
+    for method in METHODS:
+        rs = [r for r in runs if r["method"] == method]
+        if not rs:
+            continue
+        ev_ret = [r["eval"]["episode_return"] for r in rs]
+        ev_vio = [r["eval"]["violation_rate"] for r in rs]
+        tr_vio = [sum(r["curves"]["violation_rate"][-tail:]) / tail for r in rs]
+        tr_ret = [sum(r["curves"]["episode_return"][-tail:]) / tail for r in rs]
+        summary[method] = {
+            "eval_return_mean": sum(ev_ret) / len(ev_ret),
+            "eval_return_per_seed": ev_ret,
+            "eval_violation_rate_mean": sum(ev_vio) / len(ev_vio),
+            "eval_violation_rate_per_seed": ev_vio,
+            "train_violation_rate_last_iters_mean": sum(tr_vio) / len(tr_vio),
+            "train_return_last_iters_mean": sum(tr_ret) / len(tr_ret),
+            "train_time_s_mean": sum(r["train_time_s"] for r in rs) / len(rs),
+        }
+    if "ppo" in summary and "np3o" in summary:
+        summary["np3o_return_fraction_of_ppo"] = summary["np3o"]["eval_return_mean"] / summary["ppo"]["eval_return_mean"]
+    return summary
+
+
+def plot(runs: list[dict], out_dir: str, prefix: str) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    colors = {"ppo": "tab:blue", "ppo_soft": "tab:orange", "np3o": "tab:green"}
+    labels = {"ppo": "PPO (unconstrained)", "ppo_soft": "PPO + soft penalty", "np3o": "N-P3O"}
+    panels = [
+        ("episode_return", "episode task return"),
+        ("mean_cost", "mean cost per step [m/s over limit]"),
+        ("violation_rate", "violation rate (steps with |v| > limit)"),
+        ("kappa", "kappa (N-P3O)"),
+        ("std_spread", "std spread across states (std of per-env action std)"),
+    ]
+    paths = []
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4))
+    for ax, (key, title) in zip(axes, panels):
+        for method in METHODS:
+            rs = [r for r in runs if r["method"] == method]
+            if not rs or (key == "kappa" and method != "np3o"):
+                continue
+            data = np.array([r["curves"][key] for r in rs], dtype=float)
+            x = np.arange(data.shape[1])
+            ax.plot(x, np.nanmean(data, 0), color=colors[method], label=labels[method])
+            ax.fill_between(x, np.nanmin(data, 0), np.nanmax(data, 0), color=colors[method], alpha=0.2)
+        if key == "violation_rate":
+            ax.axhline(0.01, color="k", ls="--", lw=0.8, label="1 %")
+            ax.set_yscale("symlog", linthresh=0.01)
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("iteration")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    path = os.path.join(out_dir, f"{prefix}_curves.png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    paths.append(path)
+    return paths
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--iterations", type=int, default=150)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--num-envs", type=int, default=512)
+    parser.add_argument("--penalty-weight", type=float, default=1.0)
+    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    parser.add_argument("--out", default="docs")
+    parser.add_argument("--prefix", default="n_p3o")
+    parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch default)")
+    args = parser.parse_args(argv)
+    if args.iterations < 1 or args.num_envs < 1:
+        print("error: --iterations and --num-envs must be >= 1", file=sys.stderr)
+        return 2
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    os.makedirs(args.out, exist_ok=True)
+
+    runs = []
+    try:
+        for seed in args.seeds:
+            for method in args.methods:
+                r = run_one(method, seed, args.iterations, args.num_envs, args.penalty_weight, args.device)
+                ev = r["eval"]
+                print(
+                    f"{method:9s} seed {seed}: eval return {ev['episode_return']:7.2f}  "
+                    f"violation rate {ev['violation_rate'] * 100:6.2f} %  "
+                    f"train viol (last 10 it) {sum(r['curves']['violation_rate'][-10:]) / 10 * 100:6.2f} %  "
+                    f"({r['train_time_s']:.0f} s)",
+                    flush=True,
+                )
+                runs.append(r)
+    except LeggedBadmintonError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+    summary = summarize(runs, tail=min(10, args.iterations))
+    result = {
+        "config": {
+            "iterations": args.iterations,
+            "seeds": args.seeds,
+            "num_envs": args.num_envs,
+            "penalty_weight": args.penalty_weight,
+            "device": args.device,
+            "torch": torch.__version__,
+            "train_cfg": {m: base_train_cfg(m) for m in args.methods},
+        },
+        "summary": summary,
+        "runs": runs,
+    }
+    json_path = os.path.join(args.out, f"{args.prefix}_benchmark.json")
+    tmp = json_path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(result, f, indent=1)
+    os.replace(tmp, json_path)
+    pngs = plot(runs, args.out, args.prefix)
+    print(json.dumps(summary, indent=1))
+    print(f"wrote {json_path} and {', '.join(pngs)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
