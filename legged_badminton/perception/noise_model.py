@@ -224,7 +224,7 @@ def fit_noise_model(rec: dict[str, np.ndarray], camera: CameraModel | None = Non
     std_r2 = 1 - np.sum((ys - xs @ std_coef) ** 2) / max(np.sum((ys - ys.mean()) ** 2), 1e-12)
     coeffs = NoiseModelCoefficients(*(float(c) for c in det_coef), *(float(c) for c in std_coef), std_min=std_min)
     feats = {"distance": dist, "ang_speed": rate, "in_fov": fov, "detected": det,
-             "abs_err": np.linalg.norm(np.nan_to_num(err), axis=1)}
+             "abs_err_axis": np.abs(np.nan_to_num(err))}
     return NoiseFitResult(coeffs, int(sel.sum()), int(dsel.sum()), float(det_r2), float(std_r2), feats)
 
 
@@ -234,8 +234,8 @@ def generate_synthetic_calibration(seed: int = 0, duration: float = 120.0, rate_
     """A synthetic stand-in for the paper's motion-capture calibration (camera moved around a fixed shuttle).
 
     The camera orbits the shuttle at a slowly varying distance (1-9 m), aims at it, and adds smooth sinusoidal
-    pan/tilt oscillations whose amplitude ramps up and down so line-of-sight rates of 0-3 rad/s are covered and
-    the shuttle sometimes leaves the FOV. Detections and measurements are drawn from ``truth`` with the same
+    pan/tilt oscillations whose amplitude ramps up and down (0-0.9 rad) so line-of-sight rates of about 0-2.5 rad/s
+    are covered and the shuttle sometimes leaves the FOV. Detections and measurements are drawn from ``truth`` with the same
     sampler as training (:meth:`PerceptionNoiseModel.sample`).
     """
     camera = camera or CameraModel()
@@ -249,9 +249,9 @@ def generate_synthetic_calibration(seed: int = 0, duration: float = 120.0, rate_
     dist = 5.0 + 4.0 * np.sin(2 * np.pi * t / 53.0 + ph[0])
     az = 0.6 * np.sin(2 * np.pi * t / 37.0 + ph[1])
     height = 1.2 + 0.4 * np.sin(2 * np.pi * t / 29.0 + ph[2])
-    amp = 0.35 * (0.5 - 0.5 * np.cos(2 * np.pi * t / 41.0 + ph[3]))  # 0 .. 0.35 rad
-    pan = amp * np.sin(2 * np.pi * 1.1 * t + ph[4])
-    tilt = 0.6 * amp * np.sin(2 * np.pi * 0.7 * t + ph[5])
+    amp = 0.9 * (0.5 - 0.5 * np.cos(2 * np.pi * t / 41.0 + ph[3]))  # 0 .. 0.9 rad (beyond the half FOV)
+    pan = amp * np.sin(2 * np.pi * 0.45 * t + ph[4])
+    tilt = 0.6 * amp * np.sin(2 * np.pi * 0.3 * t + ph[5])
     cam_pos = np.stack([shuttle[0] - dist * np.cos(az), shuttle[1] - dist * np.sin(az), height], 1)
     # Look-at rotation (optical z toward the shuttle, x right, y down), then pan (about y_opt) and tilt (about x_opt).
     fwd = shuttle - cam_pos
@@ -309,20 +309,25 @@ def plot_noise_fit(result: NoiseFitResult, path: str | Path, truth: NoiseModelCo
         other = "ang_speed" if key == "distance" else "distance"
         o_mean = float(np.mean(f[other][sel]))
         edges = np.quantile(x, np.linspace(0, 1, 13))
+        # Partial residuals: remove the other regressor's fitted effect so the bins show this one's dependence.
+        c_o_det = c.det_angvel if key == "distance" else c.det_dist
+        c_o_std = c.std_angvel if key == "distance" else c.std_dist
+        o = f[other][sel] - o_mean
+        det_adj = f["detected"][sel] - c_o_det * o
         centers, rate, stds = [], [], []
         for lo, hi in zip(edges[:-1], edges[1:]):
             b = (x >= lo) & (x <= hi)
             db = b & f["detected"][sel]
             centers.append(0.5 * (lo + hi))
-            rate.append(f["detected"][sel][b].mean())
-            e = f["abs_err"][sel][db]
-            stds.append(np.sqrt(np.mean(e ** 2) / 3) if e.size else np.nan)  # per-axis RMS
+            rate.append(det_adj[b].mean())
+            e = np.sqrt(np.pi / 2) * f["abs_err_axis"][sel][db]  # (k, 3): unbiased std estimate per axis sample
+            stds.append((e - c_o_std * o[db][:, None]).mean() if e.size else np.nan)
         xs = np.linspace(x.min(), x.max(), 50)
         d_arg = (xs, o_mean) if key == "distance" else (o_mean, xs)
-        axes[0, col].plot(centers, rate, "o", label="calibration data (binned)")
+        axes[0, col].plot(centers, rate, "o", label="data, binned (partial residual)")
         axes[0, col].plot(xs, np.clip(c.det_const + c.det_dist * d_arg[0] + c.det_angvel * d_arg[1], 0, 1), "-",
                           label=f"linear fit ({other} at mean {o_mean:.2f})")
-        axes[1, col].plot(centers, stds, "o", label="per-axis RMS error (binned)")
+        axes[1, col].plot(centers, stds, "o", label="sqrt(pi/2)|error| per axis, binned (partial residual)")
         axes[1, col].plot(xs, c.std_const + c.std_dist * d_arg[0] + c.std_angvel * d_arg[1], "-", label="linear fit")
         if truth is not None:
             axes[0, col].plot(xs, np.clip(truth.det_const + truth.det_dist * d_arg[0] + truth.det_angvel * d_arg[1],

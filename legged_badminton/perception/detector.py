@@ -1,0 +1,143 @@
+"""Shuttlecock detection in a rectified stereo pair: HSV colour filter, blob centroid, triangulation.
+
+HSV thresholds follow the paper's table in OpenCV convention (H in [0, 180), S and V in [0, 255]):
+hue < 5 or hue > 176, saturation > 60, value > 160. Images are BGR uint8 (OpenCV's default).
+
+Triangulation returns the point in the left camera's optical frame (x right, y down, z forward), the camera frame
+of :mod:`legged_badminton.perception.camera`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from legged_badminton.perception.errors import ImageError, PerceptionConfigError
+
+
+@dataclass(frozen=True)
+class HSVThresholds:
+    hue_below: int = 5  # accept H < hue_below ...
+    hue_above: int = 176  # ... or H > hue_above
+    sat_above: int = 60
+    val_above: int = 160
+    min_area: int = 3  # px; smaller blobs are noise
+    max_area: int = 20000  # px; larger blobs are not a shuttle at > min_range
+    max_candidates: int = 3  # largest blobs per image considered for stereo matching
+
+
+@dataclass(frozen=True)
+class StereoRig:
+    """Rectified stereo intrinsics (pixels) and baseline (m). Defaults: 640x360, 80 deg horizontal FOV, ZED X
+    baseline 0.12 m."""
+
+    width: int = 640
+    height: int = 360
+    fx: float = 381.4
+    fy: float = 381.4
+    cx: float = 319.5
+    cy: float = 179.5
+    baseline: float = 0.12
+    epipolar_tol: float = 3.0  # px; rectified rows must agree within this
+
+    def validate(self) -> None:
+        if not (self.width > 0 and self.height > 0 and self.fx > 0 and self.fy > 0 and self.baseline > 0):
+            raise PerceptionConfigError(f"StereoRig: width, height, fx, fy, baseline must be > 0, got {self}")
+
+    def project(self, p_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinates (..., 2) of camera-frame points in the left and right images."""
+        p = np.asarray(p_cam, dtype=float)
+        z = p[..., 2]
+        u_l = self.fx * p[..., 0] / z + self.cx
+        v = self.fy * p[..., 1] / z + self.cy
+        u_r = self.fx * (p[..., 0] - self.baseline) / z + self.cx
+        return np.stack([u_l, v], -1), np.stack([u_r, v], -1)
+
+    def triangulate(self, uv_left: np.ndarray, uv_right: np.ndarray) -> np.ndarray | None:
+        """Camera-frame point from matched pixel centroids, or None if the disparity is not positive."""
+        disparity = float(uv_left[0] - uv_right[0])
+        if disparity <= 1e-3:
+            return None
+        z = self.fx * self.baseline / disparity
+        v = 0.5 * (uv_left[1] + uv_right[1])
+        return np.array([(uv_left[0] - self.cx) * z / self.fx, (v - self.cy) * z / self.fy, z])
+
+
+def check_image(img, name: str, shape: tuple[int, int] | None = None) -> None:
+    """Raise :class:`ImageError` unless ``img`` is a non-empty HxWx3 uint8 array (of ``shape`` = (H, W) if given)."""
+    if not isinstance(img, np.ndarray):
+        raise ImageError(f"{name}: expected a numpy array (BGR uint8, HxWx3), got {type(img).__name__}")
+    if img.size == 0 or img.ndim != 3 or img.shape[2] != 3:
+        raise ImageError(f"{name}: expected shape (H, W, 3), got {img.shape}")
+    if img.dtype != np.uint8:
+        raise ImageError(f"{name}: expected dtype uint8, got {img.dtype}")
+    if shape is not None and img.shape[:2] != tuple(shape):
+        raise ImageError(f"{name}: expected {shape[0]}x{shape[1]} (calibrated size), got {img.shape[0]}x{img.shape[1]}")
+
+
+class HSVShuttleDetector:
+    """Colour blob detector for one image."""
+
+    def __init__(self, thresholds: HSVThresholds | None = None):
+        t = self.thresholds = thresholds or HSVThresholds()
+        # Two inRange bands realise the hue wrap-around (H < 5 or H > 176); bounds are inclusive in OpenCV.
+        self._lo1 = np.array([0, t.sat_above + 1, t.val_above + 1], np.uint8)
+        self._hi1 = np.array([t.hue_below - 1, 255, 255], np.uint8)
+        self._lo2 = np.array([t.hue_above + 1, t.sat_above + 1, t.val_above + 1], np.uint8)
+        self._hi2 = np.array([179, 255, 255], np.uint8)
+
+    def mask(self, bgr: np.ndarray) -> np.ndarray:
+        hsv = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)
+        return cv2.bitwise_or(cv2.inRange(hsv, self._lo1, self._hi1), cv2.inRange(hsv, self._lo2, self._hi2))
+
+    def blobs(self, bgr: np.ndarray) -> np.ndarray:
+        """Candidate blobs (K, 3) = (u, v, area), largest first, at most ``max_candidates``."""
+        n, _, stats, centroids = cv2.connectedComponentsWithStats(self.mask(bgr), connectivity=8)
+        if n <= 1:
+            return np.zeros((0, 3))
+        area = stats[1:, cv2.CC_STAT_AREA]
+        keep = (area >= self.thresholds.min_area) & (area <= self.thresholds.max_area)
+        cand = np.concatenate([centroids[1:][keep], area[keep, None]], 1)
+        order = np.argsort(-cand[:, 2])[: self.thresholds.max_candidates]
+        return cand[order]
+
+
+@dataclass
+class StereoDetection:
+    p_cam: np.ndarray | None  # (3,) in the left optical frame, None if not found
+    uv_left: np.ndarray | None
+    uv_right: np.ndarray | None
+    reason: str  # "ok", "no blob in left/right image", "no stereo match"
+
+
+class StereoShuttleDetector:
+    """HSV blobs in both rectified images, epipolar + size matched, triangulated."""
+
+    def __init__(self, rig: StereoRig | None = None, thresholds: HSVThresholds | None = None):
+        self.rig = rig or StereoRig()
+        self.rig.validate()
+        self.detector = HSVShuttleDetector(thresholds)
+
+    def detect(self, left: np.ndarray, right: np.ndarray) -> StereoDetection:
+        shape = (self.rig.height, self.rig.width)
+        check_image(left, "left image", shape)
+        check_image(right, "right image", shape)
+        bl, br = self.detector.blobs(left), self.detector.blobs(right)
+        if len(bl) == 0 or len(br) == 0:
+            side = "left" if len(bl) == 0 else "right"
+            return StereoDetection(None, None, None, f"no blob in {side} image")
+        # Pair cost: row mismatch (must be within the epipolar tolerance), positive disparity, similar area.
+        dv = np.abs(bl[:, None, 1] - br[None, :, 1])
+        disp = bl[:, None, 0] - br[None, :, 0]
+        ratio = np.log(bl[:, None, 2] / br[None, :, 2]).__abs__()
+        ok = (dv <= self.rig.epipolar_tol) & (disp > 0)
+        if not ok.any():
+            return StereoDetection(None, None, None, "no stereo match")
+        cost = np.where(ok, dv + 2.0 * ratio, np.inf)
+        i, j = np.unravel_index(np.argmin(cost), cost.shape)
+        p = self.rig.triangulate(bl[i, :2], br[j, :2])
+        if p is None:
+            return StereoDetection(None, None, None, "no stereo match")
+        return StereoDetection(p, bl[i, :2], br[j, :2], "ok")
