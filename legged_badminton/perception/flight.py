@@ -94,7 +94,7 @@ class ShuttleFlightModel:
         """Like :meth:`step` and also the 6x6 state-transition Jacobian d(p', v')/d(p, v), shape (..., 6, 6).
 
         The Jacobian of each substep is the second-order expansion exp(A h) ~ I + A h + (A h)^2 / 2 of the
-        continuous linearisation A = [[0, I], [0, J(v)]] at the substep start, chained over substeps.
+        continuous linearisation A = [[0, I], [0, J(v)]] at the substep's mean velocity, chained over substeps.
         """
         h = _as_col(dt, p)
         if substeps > 1:
@@ -105,7 +105,9 @@ class ShuttleFlightModel:
         h3 = h.unsqueeze(-1) if isinstance(h, torch.Tensor) else h
         phi = torch.eye(6, device=p.device, dtype=p.dtype).expand(*batch, 6, 6).clone()
         for _ in range(substeps):
-            jv = self.drag_jacobian(v, L_col)
+            p_new, v_new = self.step(p, v, h, L_col, substeps=1)
+            # Linearise at the substep's mean velocity (midpoint rule): second-order accurate in h.
+            jv = self.drag_jacobian(0.5 * (v + v_new), L_col)
             jh = jv * h3
             # exp([[0, I h], [0, J h]]) to second order: [[I, I h + J h^2/2], [0, I + J h + (J h)^2 / 2]]
             top_right = eye3 * h3 + 0.5 * jh * h3
@@ -115,7 +117,7 @@ class ShuttleFlightModel:
             sub[..., :3, 3:] = top_right
             sub[..., 3:, 3:] = bottom_right
             phi = sub @ phi
-            p, v = self.step(p, v, h, L_col, substeps=1)
+            p, v = p_new, v_new
         return p, v, phi
 
     def rollout(self, p0: torch.Tensor, v0: torch.Tensor, dt: float, n_steps: int, L=None, substeps: int = 1):

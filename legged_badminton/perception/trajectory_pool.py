@@ -7,7 +7,7 @@ centre, flying toward -x). Each trajectory is integrated at the control rate unt
 Training use::
 
     pool = TrajectoryPool.generate(TrajectoryPoolConfig(), generator=g, device="cuda")
-    idx = pool.sample(n, generator=g)                          # which trajectory per env
+    idx = pool.sample_for_height(swing_height, generator=g)    # which trajectory per env (apex above the height)
     track = pool.align(idx, swing_height, swing_time, xy_offset) # pad + translate so it crosses the height at T
     p, v, flying = pool.lookup(track, t_env)                   # shuttle state at env time t_env (N,)
     P, V, F = pool.lookup_sequence(track, t0, n_steps)         # the padded tensor at the control rate
@@ -140,6 +140,31 @@ class TrajectoryPool:
     def sample(self, n: int, generator: torch.Generator | None = None) -> torch.Tensor:
         """(n,) uniform random trajectory indices on the pool's device (generator must live there too)."""
         return torch.randint(len(self), (n,), generator=generator, device=self.device)
+
+    @property
+    def apex(self) -> torch.Tensor:
+        """(M,) maximum height of each stored trajectory."""
+        return self.pos[..., 2].max(dim=1).values
+
+    def sample_for_height(self, height: torch.Tensor, generator: torch.Generator | None = None,
+                          margin: float = 0.05) -> torch.Tensor:
+        """(N,) indices drawn uniformly among the trajectories whose apex exceeds ``height + margin`` (per env).
+
+        With strong drag, low, flat launches peak at only ~1 m, so not every trajectory reaches every swing height.
+        Vectorised: the pool is sorted by apex once and each env draws from the qualifying tail. Raises
+        :class:`PerceptionInputError` if no trajectory reaches a requested height.
+        """
+        if not hasattr(self, "_apex_order"):
+            apex_sorted, self._apex_order = torch.sort(self.apex)
+            self._apex_sorted = apex_sorted.contiguous()
+        h = torch.as_tensor(height, device=self.device, dtype=self.pos.dtype).reshape(-1) + margin
+        count = len(self) - torch.searchsorted(self._apex_sorted, h, right=True)
+        if bool((count == 0).any()):
+            raise PerceptionInputError(f"TrajectoryPool.sample_for_height: no stored trajectory peaks above "
+                                       f"{float(h.max()):.2f} m (highest apex {float(self._apex_sorted[-1]):.2f} m)")
+        r = torch.rand(h.shape, generator=generator, device=self.device, dtype=torch.float64)
+        pick = len(self) - count + (r * count).long().clamp_max(count - 1)
+        return self._apex_order[pick]
 
     def crossing_time(self, idx: torch.Tensor, height: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Time after launch at which trajectory ``idx`` first descends through ``height`` (N,), and a valid mask.
