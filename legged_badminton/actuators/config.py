@@ -76,12 +76,13 @@ class ActuatorGroupCfg:
 
 
 def anydrive_legs() -> ActuatorGroupCfg:
-    """ANYmal-D legs: ANYdrive as PD + DC-motor law. Armature 0.06 kg m^2 is an assumption (ANYdrive rotor data is
+    """ANYmal-D legs: ANYdrive as PD + DC-motor law. Kp 200 / Kd 5 keep the 62 kg robot (with arm) within ~0.1 rad
+    of its default pose when standing (Kp 80, legged_gym's ANYmal-C value, sags by 0.4 rad at the knees). Armature 0.06 kg m^2 is an assumption (ANYdrive rotor data is
     unpublished); the paper used an actuator network for the legs, which is not public."""
     return ActuatorGroupCfg(
         joint_names=[".._HAA", ".._HFE", ".._KFE"],
-        stiffness=80.0,
-        damping=2.0,
+        stiffness=200.0,
+        damping=5.0,
         effort_limit=80.0,
         saturation_effort=120.0,
         velocity_limit=7.5,

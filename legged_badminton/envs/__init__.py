@@ -1,1 +1,11 @@
+"""Environments and the task registry. Importing this package registers the built-in tasks."""
 
+from legged_badminton.envs.anymal_reach.config import make_env_cfg as _reach_env_cfg
+from legged_badminton.envs.anymal_reach.config import make_train_cfg as _reach_train_cfg
+from legged_badminton.envs.anymal_reach.reach_env import ReachEnv
+from legged_badminton.envs.base.legged_env import LeggedEnv
+from legged_badminton.envs.registry import get_task, register, registered_tasks
+
+register("anymal_reach", ReachEnv, _reach_env_cfg, _reach_train_cfg)
+
+__all__ = ["LeggedEnv", "ReachEnv", "get_task", "register", "registered_tasks"]

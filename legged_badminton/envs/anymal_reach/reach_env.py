@@ -1,0 +1,110 @@
+"""anymal_reach: bring the racket's sweet spot to a target point at a commanded time, keeping balance.
+
+The badminton skill without shuttle and perception. Each env gets a sequence of targets; a target is a point in
+front of the robot and a swing time 1-2 s ahead. At the swing step (and only then) the tracking reward fires
+(time-based single-step reward, as the paper's swing rewards). A fraction of envs (paper: 10 %) gets no target and
+is rewarded for standing still in the default pose.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from legged_badminton.envs.base.legged_env import LeggedEnv
+from legged_badminton.utils.math import quat_from_yaw, quat_rotate, quat_rotate_inv, yaw_from_quat
+
+
+class ReachEnv(LeggedEnv):
+    def _build_buffers(self) -> None:
+        super()._build_buffers()
+        n, dev = self.num_envs, self.device
+        t = self.cfg.task
+        self.target_pos_w = torch.zeros(n, 3, device=dev)
+        self.swing_step = torch.zeros(n, dtype=torch.long, device=dev)
+        self.has_target = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.standing_env = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.targets_remaining = torch.zeros(n, device=dev)
+        self.swing_event = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.swing_error = torch.zeros(n, device=dev)
+        self._ranges = {k: torch.tensor(t[k], device=dev, dtype=torch.float32)
+                        for k in ("target_x", "target_y", "target_z", "swing_time")}
+
+    # ---------------------------------------------------------------------------------------------- commands
+    def _sample_targets(self, env_ids: torch.Tensor) -> None:
+        """New target in the robot's yaw frame at its current position, swing time ahead of now."""
+        k = len(env_ids)
+        if k == 0:
+            return
+        r = self._ranges
+
+        def u(rng):
+            return rng[0] + (rng[1] - rng[0]) * torch.rand(k, device=self.device, generator=self.torch_gen)
+
+        local = torch.stack([u(r["target_x"]), u(r["target_y"]), torch.zeros(k, device=self.device)], -1)
+        yaw_q = quat_from_yaw(yaw_from_quat(self.base_quat[env_ids]))
+        p = self.base_pos[env_ids] + quat_rotate(yaw_q, local)
+        p[:, 2] = self.terrain_height(p[:, :2]) + u(r["target_z"])
+        self.target_pos_w[env_ids] = p
+        steps = torch.round(u(r["swing_time"]) / self.dt).long().clamp(min=1)
+        self.swing_step[env_ids] = self.episode_length_buf[env_ids] + steps
+
+    def _task_reset(self, env_ids: torch.Tensor) -> None:
+        k = len(env_ids)
+        standing = torch.rand(k, device=self.device, generator=self.torch_gen) < self.cfg.task["standing_ratio"]
+        self.standing_env[env_ids] = standing
+        self.has_target[env_ids] = ~standing
+        self.targets_remaining[env_ids] = torch.where(standing, 0.0, float(self.cfg.task["targets_per_episode"]))
+        self.swing_event[env_ids] = False
+        self._sample_targets(env_ids)
+
+    def _task_post_physics(self) -> None:
+        self.swing_event = self.has_target & (self.episode_length_buf == self.swing_step)
+        self.swing_error = torch.norm(self.ee_pos_w - self.target_pos_w, dim=-1)
+        done_ids = self.swing_event.nonzero(as_tuple=False).flatten()
+        if len(done_ids) > 0:
+            self.targets_remaining[done_ids] -= 1
+            self._swing_errors_step = self.swing_error[done_ids]
+            more = done_ids[self.targets_remaining[done_ids] > 0]
+            self.has_target[done_ids[self.targets_remaining[done_ids] <= 0]] = False
+            self._sample_targets(more)
+        else:
+            self._swing_errors_step = None
+
+    def _task_log(self) -> dict:
+        if self._swing_errors_step is None:
+            return {}
+        e = self._swing_errors_step
+        return {"Task/reach_error": e, "Task/success_rate": (e < self.cfg.task["success_radius"]).float()}
+
+    # ---------------------------------------------------------------------------------------------- terms
+    def time_to_swing(self) -> torch.Tensor:
+        t = (self.swing_step - self.episode_length_buf).float() * self.dt
+        return torch.where(self.has_target, t, torch.zeros_like(t))
+
+
+# observation terms
+def target_rel_ee_base(env: ReachEnv) -> torch.Tensor:
+    """Target minus sweet spot, in the base frame (paper's swing-target observation); zero without a target."""
+    rel = quat_rotate_inv(env.base_quat, env.target_pos_w - env.ee_pos_w)
+    return rel * env.has_target.unsqueeze(-1)
+
+
+def time_to_swing(env: ReachEnv) -> torch.Tensor:
+    return env.time_to_swing().unsqueeze(-1)
+
+
+def task_flags(env: ReachEnv) -> torch.Tensor:
+    """Critic-only MDP information: has a target, targets remaining, standing env."""
+    return torch.stack([env.has_target.float(), env.targets_remaining, env.standing_env.float()], dim=-1)
+
+
+# reward terms
+def ee_pos_tracking(env: ReachEnv, sigma: float = 0.1) -> torch.Tensor:
+    """delta(t - T) / (1 + ||p* - p|| / sigma): fires on the swing step only."""
+    return env.swing_event.float() / (1.0 + env.swing_error / sigma)
+
+
+def stand_still(env: ReachEnv, sigma: float = 0.1) -> torch.Tensor:
+    """exp(-|q - q*|_1 / (sigma N)) when the env has no target."""
+    dev = torch.sum(torch.abs(env.joint_pos - env.default_joint_pos), dim=1) / env.num_actions
+    return (~env.has_target).float() * torch.exp(-dev / sigma)

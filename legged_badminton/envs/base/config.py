@@ -1,0 +1,257 @@
+"""Configuration dataclasses of the legged environment and its training.
+
+Conventions
+- A task is one small file that builds a fresh config (``make_env_cfg()``); nothing here is a mutable class-level
+  global, so two envs never share config state.
+- Observation and reward terms are data: ``(func, scale/weight, params, noise)``. Observation groups are named
+  ``policy`` and ``critic``; the critic sees ``policy`` + ``critic`` (critic-only terms live only in ``critic``), and
+  noise is declared per term, never by index.
+- ``__post_init__`` only validates; it never changes a value. CLI overrides are applied after construction
+  (``legged_badminton.utils.cli``) and re-validated by :meth:`EnvCfg.validate`.
+- Reward weights are multiplied by the control dt (legged_gym convention), so they read per second.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from legged_badminton.actuators.config import ActuatorGroupCfg, anydrive_legs, dynaarm
+from legged_badminton.errors import ConfigError
+
+
+@dataclass
+class NoiseCfg:
+    """Additive uniform noise U(-scale, scale) on an observation term (policy group only)."""
+
+    scale: float = 0.0
+
+    def __post_init__(self):
+        if self.scale < 0:
+            raise ConfigError(f"noise.scale: expected >= 0, got {self.scale}")
+
+
+@dataclass
+class ObsTermCfg:
+    func: Callable | None = None
+    scale: float = 1.0
+    params: dict[str, Any] = field(default_factory=dict)
+    noise: NoiseCfg | None = None
+    clip: float | None = None
+
+
+@dataclass
+class ObsGroupCfg:
+    terms: dict[str, ObsTermCfg] = field(default_factory=dict)
+    enable_noise: bool = True
+
+
+@dataclass
+class RewardTermCfg:
+    func: Callable | None = None
+    weight: float = 0.0
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class SimCfg:
+    dt: float = 0.005  # physics step [s]
+    decimation: int = 2  # physics steps per control step; control dt = dt * decimation (paper: 0.01 s)
+    use_cuda_graph: bool = True
+    solver: str = "newton"
+    iterations: int = 10
+    ls_iterations: int = 10
+    njmax: int = 120  # constraint rows per world
+    nconmax: int = 48  # contacts per world
+    integrator: str = "implicitfast"
+    cone: str = "pyramidal"
+
+    @property
+    def control_dt(self) -> float:
+        return self.dt * self.decimation
+
+
+@dataclass
+class TerrainCfg:
+    """Flat terrain with small unevenness: a heightfield of smooth random bumps (paper: 0.06 m max difference)."""
+
+    max_height_diff: float = 0.06
+    size: float = 40.0  # square side [m], centred at the origin; env origins are laid out inside it
+    resolution: float = 0.1  # grid spacing [m]
+    bump_wavelength: float = 0.6  # smoothing length of the bumps [m]
+    friction: float = 1.0
+    env_spacing: float = 3.0
+    seed: int = 0
+
+
+@dataclass
+class RobotCfg:
+    asset: str = "anymal_d_dynaarm"
+    base_body: str = "base"
+    init_height: float = 0.62
+    default_joint_pos: dict[str, float] = field(default_factory=dict)  # {pattern: rad}; unmatched joints: 0
+    actuators: dict[str, ActuatorGroupCfg] = field(default_factory=dict)
+    action_scale: float | dict[str, float] = 0.5
+    # reset: default pose + U(-r, r) per joint (rad)
+    reset_joint_pos_noise: float | dict[str, float] = 0.1
+    # bodies whose contact with the ground ends the episode / is penalized (name patterns)
+    termination_contact_bodies: list[str] = field(default_factory=lambda: ["base"])
+    penalized_contact_bodies: list[str] = field(default_factory=list)
+    ee_site: str = "sweet_spot"
+    camera_site: str = "camera"
+    soft_joint_pos_limit: float = 0.95
+
+
+@dataclass
+class DomainRandCfg:
+    friction_range: tuple[float, float] | None = (0.5, 1.25)
+    added_base_mass_range: tuple[float, float] | None = (-2.0, 5.0)
+    push_interval_s: float | None = 8.0
+    max_push_vel_xy: float = 0.5
+
+
+@dataclass
+class EnvCfg:
+    num_envs: int = 4096
+    seed: int = 1
+    episode_length_s: float = 12.0
+    sim: SimCfg = field(default_factory=SimCfg)
+    terrain: TerrainCfg = field(default_factory=TerrainCfg)
+    robot: RobotCfg = field(default_factory=RobotCfg)
+    domain_rand: DomainRandCfg = field(default_factory=DomainRandCfg)
+    observations: dict[str, ObsGroupCfg] = field(default_factory=dict)
+    rewards: dict[str, RewardTermCfg] = field(default_factory=dict)
+    constraints: dict[str, Any] = field(default_factory=dict)  # name -> ConstraintTermCfg (N-P3O)
+    min_base_height: float = 0.25  # below this (above terrain) the episode terminates
+    task: dict[str, Any] = field(default_factory=dict)  # task-specific settings (command ranges, ...)
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Field-level checks; raises ConfigError naming the field. Joint-name checks happen when the robot loads."""
+        if not (isinstance(self.num_envs, int) and self.num_envs >= 1):
+            raise ConfigError(f"env.num_envs: expected an integer >= 1, got {self.num_envs!r}")
+        if not self.sim.dt > 0:
+            raise ConfigError(f"env.sim.dt: expected > 0 s, got {self.sim.dt}")
+        if not (isinstance(self.sim.decimation, int) and self.sim.decimation >= 1):
+            raise ConfigError(f"env.sim.decimation: expected an integer >= 1, got {self.sim.decimation!r}")
+        if not self.episode_length_s > self.sim.control_dt:
+            raise ConfigError(f"env.episode_length_s: expected > control dt {self.sim.control_dt}, got {self.episode_length_s}")
+        if self.terrain.max_height_diff < 0:
+            raise ConfigError(f"env.terrain.max_height_diff: expected >= 0 m, got {self.terrain.max_height_diff}")
+        for gname, group in self.observations.items():
+            if gname not in ("policy", "critic"):
+                raise ConfigError(f"env.observations: group {gname!r} is not one of ['policy', 'critic']")
+            for tname, term in group.terms.items():
+                if not callable(term.func):
+                    raise ConfigError(f"env.observations.{gname}.{tname}.func: expected a function, got {term.func!r}")
+        if "policy" not in self.observations:
+            raise ConfigError("env.observations: a 'policy' group is required")
+        for tname, term in self.rewards.items():
+            if not callable(term.func):
+                raise ConfigError(f"env.rewards.{tname}.func: expected a function, got {term.func!r}")
+            if not math.isfinite(term.weight):
+                raise ConfigError(f"env.rewards.{tname}.weight: expected a finite number, got {term.weight}")
+        for cname, term in self.constraints.items():
+            if not callable(getattr(term, "func", None)):
+                raise ConfigError(f"env.constraints.{cname}.func: expected a function, got {getattr(term, 'func', None)!r}")
+
+
+def anymal_dynaarm_robot() -> RobotCfg:
+    """ANYmal-D + DynaArm + racket: the paper's robot."""
+    return RobotCfg(
+        asset="anymal_d_dynaarm",
+        init_height=0.62,
+        default_joint_pos={
+            ".._HAA": 0.0, "(LF|RF)_HFE": 0.4, "(LH|RH)_HFE": -0.4, "(LF|RF)_KFE": -0.8, "(LH|RH)_KFE": 0.8,
+            "SH_ROT": 0.0, "SH_FLE": -0.6, "EL_FLE": 2.0, "FA_ROT": 0.0, "WRIST_1": 0.0, "WRIST_2": 0.0,
+        },
+        actuators={"legs": anydrive_legs(), "arm": dynaarm()},
+        termination_contact_bodies=["base"],
+        penalized_contact_bodies=[".._THIGH", ".._SHANK"],
+    )
+
+
+@dataclass
+class AlgorithmCfg:
+    class_name: str = "PPO"
+    value_loss_coef: float = 1.0
+    use_clipped_value_loss: bool = True
+    clip_param: float = 0.2
+    entropy_coef: float = 0.0016
+    num_learning_epochs: int = 5
+    num_mini_batches: int = 4
+    learning_rate: float = 1.0e-3
+    schedule: str = "adaptive"
+    gamma: float = 0.995
+    lam: float = 0.975
+    desired_kl: float = 0.01
+    max_grad_norm: float = 1.0
+    optimizer: str = "adamw"
+    extra: dict[str, Any] = field(default_factory=dict)  # algorithm-specific keys (e.g. N-P3O's kappa schedule)
+
+
+@dataclass
+class TrainCfg:
+    """rsl-rl 5.5.1 OnPolicyRunner configuration + the scripts' own keys (seed, iterations, logging, resume)."""
+
+    experiment_name: str = "anymal_reach"
+    run_name: str = ""
+    max_iterations: int = 3000
+    num_steps_per_env: int = 24
+    save_interval: int = 100
+    seed: int = 1
+    resume: bool = False
+    load_run: str = "-1"  # "-1": the newest run by modification time
+    checkpoint: int = -1  # -1: the last checkpoint of that run
+    actor_hidden_dims: tuple[int, ...] = (512, 256, 128)
+    critic_hidden_dims: tuple[int, ...] = (512, 256, 128)
+    activation: str = "elu"
+    init_std: float = 1.0
+    state_dependent_std: bool = True
+    obs_normalization: bool = True
+    entropy_coef_decay: float = 0.99993  # per iteration (paper)
+    algorithm: AlgorithmCfg = field(default_factory=AlgorithmCfg)
+    logger: str = "tensorboard"
+
+    def __post_init__(self):
+        if self.max_iterations < 0:
+            raise ConfigError(f"train.max_iterations: expected >= 0, got {self.max_iterations}")
+        if self.num_steps_per_env < 1:
+            raise ConfigError(f"train.num_steps_per_env: expected >= 1, got {self.num_steps_per_env}")
+
+    def to_rsl_rl(self) -> dict:
+        """The dict that rsl-rl's OnPolicyRunner reads."""
+        dist = {
+            "class_name": "HeteroscedasticGaussianDistribution" if self.state_dependent_std else "GaussianDistribution",
+            "init_std": self.init_std,
+            "std_type": "log" if self.state_dependent_std else "scalar",
+        }
+        alg = {k: v for k, v in self.algorithm.__dict__.items() if k != "extra"}
+        alg.update(self.algorithm.extra)
+        alg["rnd_cfg"] = None
+        alg["symmetry_cfg"] = None
+        return {
+            "num_steps_per_env": self.num_steps_per_env,
+            "save_interval": self.save_interval,
+            "obs_groups": {"actor": ["policy"], "critic": ["policy", "critic"]},
+            "run_name": self.run_name,
+            "logger": self.logger,
+            "algorithm": alg,
+            "actor": {
+                "class_name": "MLPModel",
+                "hidden_dims": list(self.actor_hidden_dims),
+                "activation": self.activation,
+                "obs_normalization": self.obs_normalization,
+                "distribution_cfg": dist,
+            },
+            "critic": {
+                "class_name": "MLPModel",
+                "hidden_dims": list(self.critic_hidden_dims),
+                "activation": self.activation,
+                "obs_normalization": self.obs_normalization,
+            },
+        }

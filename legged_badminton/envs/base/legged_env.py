@@ -1,0 +1,495 @@
+"""The legged environment: N Newton worlds of one robot on an uneven floor, stepped by SolverMuJoCo (mujoco_warp).
+
+A step reads top to bottom (legged_gym's shape):
+    actions -> joint targets -> ``decimation`` x (actuator torques + physics substep)   [one CUDA graph on GPU]
+    -> refresh derived state -> task update -> pushes -> terminations -> rewards -> constraint costs
+    -> reset of finished envs -> observations.
+It implements rsl-rl 5.5.1's VecEnv (observation groups ``policy``/``critic``, ``extras["time_outs"]``,
+per-term episode sums in ``extras["episode"]``, constraint costs in ``extras["costs"]``).
+
+Tasks subclass this and override the hooks ``_task_reset``, ``_task_post_physics`` and ``_task_log``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import torch
+import warp as wp
+from tensordict import TensorDict
+
+import newton
+from legged_badminton.actuators import ActuatorModel, resolve_actuators
+from legged_badminton.assets import robot_path
+from legged_badminton.envs.base.config import EnvCfg
+from legged_badminton.errors import ConfigError
+from legged_badminton.utils.joints import resolve_joint_values
+from legged_badminton.utils.math import quat_rotate, quat_rotate_inv
+
+wp.config.quiet = True
+
+
+def make_terrain_heights(cfg, rng: np.random.Generator) -> np.ndarray:
+    """Smooth random bumps with exactly ``max_height_diff`` between the lowest and the highest point."""
+    n = int(round(cfg.size / cfg.resolution)) + 1
+    h = rng.standard_normal((n, n))
+    # separable Gaussian blur (wavelength in grid cells) gives bumps a foot can step on, not single-cell spikes
+    sigma = max(cfg.bump_wavelength / cfg.resolution / 2.0, 0.5)
+    k = np.arange(-int(3 * sigma), int(3 * sigma) + 1)
+    ker = np.exp(-0.5 * (k / sigma) ** 2)
+    ker /= ker.sum()
+    h = np.apply_along_axis(lambda r: np.convolve(r, ker, mode="same"), 0, h)
+    h = np.apply_along_axis(lambda r: np.convolve(r, ker, mode="same"), 1, h)
+    span = h.max() - h.min()
+    h = (h - h.min()) / span * cfg.max_height_diff if span > 0 and cfg.max_height_diff > 0 else np.zeros_like(h)
+    return h.astype(np.float32)
+
+
+class LeggedEnv:
+    """Base environment. ``cfg`` is an :class:`EnvCfg`; ``device`` is ``"cuda[:i]"`` or ``"cpu"``."""
+
+    def __init__(self, cfg: EnvCfg, device: str = "cpu", headless: bool = True):
+        cfg.validate()
+        self.cfg = cfg
+        self.device = device
+        self.headless = headless
+        self.num_envs = cfg.num_envs
+        self.dt = cfg.sim.control_dt
+        self.max_episode_length = int(math.ceil(cfg.episode_length_s / self.dt))
+        self.torch_gen = torch.Generator(device=device)
+        self.torch_gen.manual_seed(cfg.seed)
+        self._np_rng = np.random.default_rng(cfg.seed)
+        self._build_model()
+        self._build_buffers()
+        self._build_managers()
+        self._build_solver()
+        self.reset_idx(torch.arange(self.num_envs, device=self.device))
+        self._compute_observations()
+
+    # ------------------------------------------------------------------------------------------------ building
+    def _build_model(self) -> None:
+        cfg = self.cfg
+        robot = newton.ModelBuilder()
+        newton.solvers.SolverMuJoCo.register_custom_attributes(robot)
+        robot.add_mjcf(str(robot_path(cfg.robot.asset)), enable_self_collisions=False, collapse_fixed_joints=True)
+        short = [lbl.rsplit("/", 1)[-1] for lbl in robot.joint_label]
+        types = list(robot.joint_type)
+        free = [i for i, t in enumerate(types) if t == newton.JointType.FREE]
+        self.has_floating_base = bool(free)
+        actuated = [i for i, t in enumerate(types) if t in (newton.JointType.REVOLUTE, newton.JointType.PRISMATIC)]
+        self.joint_names = [short[i] for i in actuated]
+        self.num_actions = len(self.joint_names)
+        self.coords_per_world = robot.joint_coord_count
+        self.dofs_per_world = robot.joint_dof_count
+        self.bodies_per_world = robot.body_count
+        self._q_index = [robot.joint_q_start[i] for i in actuated]
+        self._qd_index = [robot.joint_qd_start[i] for i in actuated]
+        self.body_names = [lbl.rsplit("/", 1)[-1] for lbl in robot.body_label]
+        self.base_body = self._body_index(cfg.robot.base_body, "robot.base_body")
+        # default joint configuration (every joint must exist; unmatched joints default to 0)
+        self.default_joint_pos_np = np.array(
+            resolve_joint_values(cfg.robot.default_joint_pos, self.joint_names, "robot.default_joint_pos", default=0.0))
+        self.actuators_resolved = resolve_actuators(cfg.robot.actuators, self.joint_names)
+        self.action_scale_np = np.array(resolve_joint_values(cfg.robot.action_scale, self.joint_names, "robot.action_scale"))
+        self.reset_noise_np = np.array(
+            resolve_joint_values(cfg.robot.reset_joint_pos_noise, self.joint_names, "robot.reset_joint_pos_noise"))
+        lower = np.array([robot.joint_limit_lower[d] for d in self._qd_index])
+        upper = np.array([robot.joint_limit_upper[d] for d in self._qd_index])
+        mid, half = (lower + upper) / 2, (upper - lower) / 2 * cfg.robot.soft_joint_pos_limit
+        self.soft_limits_np = np.stack([mid - half, mid + half], axis=1)
+        for i, q in zip(self._q_index, self.default_joint_pos_np):
+            robot.joint_q[i] = float(q)
+        # sites (sweet spot, camera): shape index within a world -> (body, local transform)
+        shape_names = [lbl.rsplit("/", 1)[-1] for lbl in robot.shape_label]
+        self._sites = {}
+        for key, name in (("ee", cfg.robot.ee_site), ("camera", cfg.robot.camera_site)):
+            if name is None:
+                continue
+            if name not in shape_names:
+                raise ConfigError(f"robot.{key}_site: site {name!r} not in {cfg.robot.asset}; sites/shapes: {shape_names}")
+            s = shape_names.index(name)
+            self._sites[key] = (robot.shape_body[s], np.array(robot.shape_transform[s], dtype=np.float32))
+        self._term_bodies = self._bodies_matching(cfg.robot.termination_contact_bodies, "robot.termination_contact_bodies")
+        self._pen_bodies = self._bodies_matching(cfg.robot.penalized_contact_bodies, "robot.penalized_contact_bodies")
+        self._contact_probes = self._make_contact_probes(robot)
+
+        # scene: env origins on a grid, uneven floor shared by all worlds (a static global shape)
+        side = int(math.ceil(math.sqrt(self.num_envs)))
+        sp = cfg.terrain.env_spacing
+        ij = np.stack(np.meshgrid(np.arange(side), np.arange(side), indexing="ij"), -1).reshape(-1, 2)[: self.num_envs]
+        origins = np.zeros((self.num_envs, 3), dtype=np.float32)
+        origins[:, :2] = (ij - (side - 1) / 2.0) * sp
+        half_size = cfg.terrain.size / 2
+        if np.abs(origins[:, :2]).max() > half_size - 2.0:
+            raise ConfigError(
+                f"terrain.size: {cfg.terrain.size} m is too small for {self.num_envs} envs at spacing {sp} m "
+                f"(need > {2 * (np.abs(origins[:, :2]).max() + 2.0):.1f} m)")
+        heights = make_terrain_heights(cfg.terrain, np.random.default_rng(cfg.terrain.seed))
+        self._terrain_np = heights
+        self._terrain_res = cfg.terrain.resolution
+        self._terrain_half = half_size
+        origins[:, 2] = self._terrain_height_np(origins[:, 0], origins[:, 1])
+        self.env_origins_np = origins
+
+        scene = newton.ModelBuilder()
+        newton.solvers.SolverMuJoCo.register_custom_attributes(scene)
+        for i in range(self.num_envs):
+            scene.add_world(robot, xform=wp.transform(wp.vec3(*origins[i, :2], 0.0), wp.quat_identity()))
+        mu_ground = cfg.terrain.friction
+        if cfg.domain_rand.friction_range is not None:
+            # MuJoCo takes the max of the two geoms' friction: keep the floor at the range's low end so the
+            # randomized robot friction decides the contact
+            mu_ground = min(mu_ground, cfg.domain_rand.friction_range[0])
+        shape_cfg = newton.ModelBuilder.ShapeConfig(mu=mu_ground)
+        n = heights.shape[0]
+        if cfg.terrain.max_height_diff > 0:
+            hf = newton.Heightfield(data=heights, nrow=n, ncol=n, hx=half_size, hy=half_size,
+                                    min_z=0.0, max_z=float(cfg.terrain.max_height_diff))
+            scene.add_shape_heightfield(heightfield=hf, cfg=shape_cfg, label="terrain")
+        else:
+            scene.add_ground_plane(cfg=shape_cfg)
+        self.model = scene.finalize(device=self.device)
+        self._robot_shape_count = robot.shape_count
+
+    def _body_index(self, name: str, field: str) -> int:
+        if name not in self.body_names:
+            raise ConfigError(f"{field}: body {name!r} not in the robot; bodies: {self.body_names}")
+        return self.body_names.index(name)
+
+    def _bodies_matching(self, patterns, field) -> list[int]:
+        out = []
+        for p in patterns:
+            hits = [i for i, b in enumerate(self.body_names) if re.fullmatch(p, b)]
+            if not hits:
+                raise ConfigError(f"{field}: pattern {p!r} names no body; bodies: {self.body_names}")
+            out += hits
+        return sorted(set(out))
+
+    def _make_contact_probes(self, robot) -> dict[str, tuple[list[int], np.ndarray]]:
+        """Points on the collision primitives of the watched bodies (box corners, capsule ends and bottoms).
+
+        Contact with the floor is the event "a probe point is below the local terrain height"; for boxes and
+        capsules resting on a floor this is exact at the corners/ends, and it needs no contact-force readback.
+        """
+        probes: dict[str, tuple[list[int], np.ndarray]] = {}
+        for key, bodies in (("termination", self._term_bodies), ("penalized", self._pen_bodies)):
+            idx, pts = [], []
+            for s in range(robot.shape_count):
+                b = robot.shape_body[s]
+                if b not in bodies or robot.shape_type[s] not in (newton.GeoType.BOX, newton.GeoType.CAPSULE,
+                                                                    newton.GeoType.CYLINDER, newton.GeoType.SPHERE):
+                    continue
+                if not (robot.shape_flags[s] & int(newton.ShapeFlags.COLLIDE_SHAPES)):
+                    continue
+                tf = robot.shape_transform[s]
+                p, q = np.array(tf[:3]), np.array(tf[3:])
+                sc = np.array(robot.shape_scale[s])
+                t = robot.shape_type[s]
+                if t == newton.GeoType.BOX:
+                    local = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * sc
+                elif t == newton.GeoType.SPHERE:
+                    local = np.array([[0, 0, 0.0]])  # centre; radius handled as margin below
+                else:  # capsule/cylinder along z: the two end centres
+                    local = np.array([[0, 0, -sc[1]], [0, 0, sc[1]]])
+                rot = _quat_to_mat_np(q)
+                for lp in local:
+                    idx.append(b)
+                    pts.append(p + rot @ lp)
+            probes[key] = (idx, np.array(pts, dtype=np.float32).reshape(-1, 3))
+        return probes
+
+    def _terrain_height_np(self, x, y):
+        return self.terrain_height(torch.as_tensor(np.stack([x, y], -1))).numpy()
+
+    def _build_buffers(self) -> None:
+        dev, n, a = self.device, self.num_envs, self.num_actions
+        f32 = dict(dtype=torch.float32, device=dev)
+        self.state_0, self.state_1 = self.model.state(), self.model.state()
+        self.control = self.model.control()
+        self.actuator = ActuatorModel(self.actuators_resolved, self._q_index, self._qd_index, self.coords_per_world,
+                                      self.dofs_per_world, n, dev)
+        self.actuator.write_joint_properties(self.model)
+        self._randomize_model()
+        # zero-copy torch views of the Newton state (state_0 always holds the current state after a step)
+        self.joint_q_all = wp.to_torch(self.state_0.joint_q).view(n, self.coords_per_world)
+        self.joint_qd_all = wp.to_torch(self.state_0.joint_qd).view(n, self.dofs_per_world)
+        self.body_q = wp.to_torch(self.state_0.body_q).view(n, self.bodies_per_world, 7)
+        self.body_qd = wp.to_torch(self.state_0.body_qd).view(n, self.bodies_per_world, 6)
+        self._body_com = wp.to_torch(self.model.body_com).view(n, self.bodies_per_world, 3)
+        self.q_index = torch.as_tensor(self._q_index, device=dev)
+        self.qd_index = torch.as_tensor(self._qd_index, device=dev)
+        self.default_joint_pos = torch.as_tensor(self.default_joint_pos_np, **f32)
+        self.action_scale = torch.as_tensor(self.action_scale_np, **f32)
+        self.soft_joint_limits = torch.as_tensor(self.soft_limits_np, **f32)
+        self.env_origins = torch.as_tensor(self.env_origins_np, **f32)
+        self._terrain = torch.as_tensor(self._terrain_np, **f32)
+        self.actions = torch.zeros(n, a, **f32)
+        self.last_actions = torch.zeros(n, a, **f32)
+        self.last_joint_vel = torch.zeros(n, a, **f32)
+        self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
+        self.reset_buf = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.time_out_buf = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.terminated = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.rew_buf = torch.zeros(n, **f32)
+        self.common_step_counter = 0
+        self.gravity_w = torch.tensor([0.0, 0.0, -1.0], **f32).expand(n, 3)
+        self.extras: dict = {}
+        for key, (bidx, pts) in self._contact_probes.items():
+            setattr(self, f"_probe_{key}_body", torch.as_tensor(bidx, dtype=torch.long, device=dev))
+            setattr(self, f"_probe_{key}_pts", torch.as_tensor(pts, **f32))
+        self._sites_t = {k: (b, torch.as_tensor(tf, **f32)) for k, (b, tf) in self._sites.items()}
+        self._refresh()
+
+    def _randomize_model(self) -> None:
+        """Domain randomization written into the model once (per world): robot friction, added base mass."""
+        dr, n = self.cfg.domain_rand, self.num_envs
+        self.friction_coeffs = torch.ones(n, device=self.device)
+        self.added_base_mass = torch.zeros(n, device=self.device)
+        if dr.friction_range is not None:
+            lo, hi = dr.friction_range
+            mu = self._np_rng.uniform(lo, hi, n).astype(np.float32)
+            arr = self.model.shape_material_mu.numpy()
+            robot_shapes = arr[: n * self._robot_shape_count].reshape(n, self._robot_shape_count)
+            robot_shapes[:] = mu[:, None]
+            arr[: n * self._robot_shape_count] = robot_shapes.reshape(-1)
+            self.model.shape_material_mu.assign(arr)
+            self.friction_coeffs = torch.as_tensor(mu, device=self.device)
+        if dr.added_base_mass_range is not None:
+            lo, hi = dr.added_base_mass_range
+            dm = self._np_rng.uniform(lo, hi, n).astype(np.float32)
+            mass = self.model.body_mass.numpy().reshape(n, self.bodies_per_world)
+            inertia = self.model.body_inertia.numpy().reshape(n, self.bodies_per_world, 3, 3)
+            scale = (mass[:, self.base_body] + dm) / mass[:, self.base_body]
+            inertia[:, self.base_body] *= scale[:, None, None]  # same shape, heavier: inertia scales with mass
+            mass[:, self.base_body] += dm
+            self.model.body_mass.assign(mass.reshape(-1))
+            self.model.body_inertia.assign(inertia.reshape(-1, 3, 3))
+            self.model.body_inv_mass.assign((1.0 / mass).reshape(-1))
+            self.model.body_inv_inertia.assign(np.linalg.inv(inertia).reshape(-1, 3, 3).astype(np.float32))
+            self.added_base_mass = torch.as_tensor(dm, device=self.device)
+
+    def _build_managers(self) -> None:
+        self.reward_terms = {k: t for k, t in self.cfg.rewards.items() if t.weight != 0.0}
+        self.episode_sums = {k: torch.zeros(self.num_envs, device=self.device) for k in self.reward_terms}
+        self.constraint_manager = None
+        self.costs = torch.zeros(self.num_envs, 0, device=self.device)
+        if self.cfg.constraints:
+            from legged_badminton.algorithms.constraints import ConstraintManager
+
+            self.constraint_manager = ConstraintManager(self.cfg.constraints, self)
+            self.costs = torch.zeros(self.num_envs, len(self.cfg.constraints), device=self.device)
+
+    def _build_solver(self) -> None:
+        s = self.cfg.sim
+        self.solver = newton.solvers.SolverMuJoCo(
+            self.model, solver=s.solver, integrator=s.integrator, cone=s.cone, iterations=s.iterations,
+            ls_iterations=s.ls_iterations, njmax=s.njmax, nconmax=s.nconmax, use_mujoco_contacts=True)
+        self.graph = None
+        if s.use_cuda_graph and wp.get_device(self.device).is_cuda:
+            self._simulate()  # warm-up: kernels load and lazy buffers allocate outside the capture
+            with wp.ScopedCapture(device=self.device) as capture:
+                self._simulate()
+            self.graph = capture.graph
+
+    # ------------------------------------------------------------------------------------------------ physics
+    def _simulate(self) -> None:
+        """``decimation`` substeps: explicit actuator torques, then one solver step each."""
+        n = self.cfg.sim.decimation
+        for k in range(n):
+            self.actuator.compute(self.state_0, self.control, k, n)
+            self.solver.step(self.state_0, self.state_1, self.control, None, self.cfg.sim.dt)
+            self.state_0, self.state_1 = self.state_1, self.state_0
+        if n % 2 == 1:  # keep the torch views (bound to the original state_0) valid
+            self.state_1.assign(self.state_0)
+            self.state_0, self.state_1 = self.state_1, self.state_0
+
+    def step_physics(self) -> None:
+        if self.graph is not None:
+            wp.capture_launch(self.graph)
+        else:
+            self._simulate()
+
+    # ------------------------------------------------------------------------------------------------ VecEnv
+    def get_observations(self) -> TensorDict:
+        return self.obs_buf
+
+    def step(self, actions: torch.Tensor):
+        self.last_actions.copy_(self.actions)
+        self.last_joint_vel.copy_(self.joint_vel)
+        self.actions.copy_(torch.clamp(actions, -100.0, 100.0))
+        self.actuator.target.copy_(self.default_joint_pos + self.action_scale * self.actions)
+        self.step_physics()
+        self.episode_length_buf += 1
+        self.common_step_counter += 1
+        self._refresh()
+        self._push_robots()
+        self._task_post_physics()
+        self._check_termination()
+        self._compute_rewards()
+        if self.constraint_manager is not None:
+            self.costs = self.constraint_manager.compute()
+        self.extras = {"time_outs": self.time_out_buf.clone(), "log": self._task_log()}
+        if self.constraint_manager is not None:
+            self.extras["costs"] = self.costs
+        env_ids = self.reset_buf.nonzero(as_tuple=False).flatten()
+        if len(env_ids) > 0:
+            self.extras["episode"] = self._episode_log(env_ids)
+            self.extras["episode"].update(self.extras.pop("log"))
+            self.reset_idx(env_ids)
+        self._compute_observations()
+        return self.obs_buf, self.rew_buf, self.reset_buf.clone(), self.extras
+
+    # ------------------------------------------------------------------------------------------------ state
+    def _refresh(self) -> None:
+        """Derived quantities from the state views (no copies of the physics state)."""
+        self.joint_pos = self.joint_q_all[:, self.q_index]
+        self.joint_vel = self.joint_qd_all[:, self.qd_index]
+        bq = self.body_q[:, self.base_body]
+        self.base_pos, self.base_quat = bq[:, :3], bq[:, 3:7]
+        bqd = self.body_qd[:, self.base_body]
+        self.base_lin_vel_w, self.base_ang_vel_w = bqd[:, :3], bqd[:, 3:6]
+        self.base_lin_vel = quat_rotate_inv(self.base_quat, self.base_lin_vel_w)
+        self.base_ang_vel = quat_rotate_inv(self.base_quat, self.base_ang_vel_w)
+        self.projected_gravity = quat_rotate_inv(self.base_quat, self.gravity_w)
+        self.torques = self.actuator.tau_joint
+        self.arm_current = self.actuator.current
+        for key in self._sites_t:
+            pos, quat, vel = self.site_state(key)
+            setattr(self, f"{key}_pos_w", pos)
+            setattr(self, f"{key}_quat_w", quat)
+            setattr(self, f"{key}_vel_w", vel)
+
+    def site_state(self, key: str):
+        """World position, orientation and linear velocity of a named site (``ee``, ``camera``)."""
+        b, tf = self._sites_t[key]
+        bq = self.body_q[:, b]
+        p = bq[:, :3] + quat_rotate(bq[:, 3:7], tf[:3].expand(self.num_envs, 3))
+        from legged_badminton.utils.math import quat_mul
+
+        q = quat_mul(bq[:, 3:7], tf[3:].expand(self.num_envs, 4))
+        com = bq[:, :3] + quat_rotate(bq[:, 3:7], self._body_com[:, b])
+        v = self.body_qd[:, b, :3] + torch.cross(self.body_qd[:, b, 3:6], p - com, dim=-1)
+        return p, q, v
+
+    def terrain_height(self, xy: torch.Tensor) -> torch.Tensor:
+        """Bilinear terrain height at world (x, y) (rows along y, columns along x, as MuJoCo's hfield)."""
+        terrain = self._terrain if hasattr(self, "_terrain") else torch.as_tensor(self._terrain_np)
+        terrain = terrain.to(xy.device)
+        n = terrain.shape[0]
+        u = ((xy[..., 0] + self._terrain_half) / self._terrain_res).clamp(0, n - 1.001)
+        v = ((xy[..., 1] + self._terrain_half) / self._terrain_res).clamp(0, n - 1.001)
+        c0, r0 = u.floor().long(), v.floor().long()
+        fu, fv = u - c0, v - r0
+        h00, h01 = terrain[r0, c0], terrain[r0, c0 + 1]
+        h10, h11 = terrain[r0 + 1, c0], terrain[r0 + 1, c0 + 1]
+        return (h00 * (1 - fu) + h01 * fu) * (1 - fv) + (h10 * (1 - fu) + h11 * fu) * fv
+
+    def probe_contacts(self, key: str, margin: float = 0.01) -> torch.Tensor:
+        """Per env: number of probe points of the watched bodies at or below the floor (+margin)."""
+        bidx, pts = getattr(self, f"_probe_{key}_body"), getattr(self, f"_probe_{key}_pts")
+        if bidx.numel() == 0:
+            return torch.zeros(self.num_envs, device=self.device)
+        bq = self.body_q[:, bidx]
+        p = bq[..., :3] + quat_rotate(bq[..., 3:7], pts.expand(self.num_envs, -1, 3))
+        below = p[..., 2] < self.terrain_height(p[..., :2]) + margin
+        return below.float().sum(dim=1)
+
+    def _push_robots(self) -> None:
+        dr = self.cfg.domain_rand
+        if dr.push_interval_s is None or not self.has_floating_base:
+            return
+        interval = max(int(round(dr.push_interval_s / self.dt)), 1)
+        if self.common_step_counter % interval == 0:
+            dv = (torch.rand(self.num_envs, 2, device=self.device, generator=self.torch_gen) * 2 - 1) * dr.max_push_vel_xy
+            self.joint_qd_all[:, 0:2] += dv
+
+    def _check_termination(self) -> None:
+        self.terminated = self.probe_contacts("termination") > 0
+        if self.has_floating_base:
+            h = self.base_pos[:, 2] - self.terrain_height(self.base_pos[:, :2])
+            self.terminated |= h < self.cfg.min_base_height
+            self.terminated |= self.projected_gravity[:, 2] > -0.3  # tilted beyond ~72 deg
+        self.time_out_buf = self.episode_length_buf >= self.max_episode_length
+        self.reset_buf = self.terminated | self.time_out_buf
+
+    def _compute_rewards(self) -> None:
+        self.rew_buf.zero_()
+        for name, term in self.reward_terms.items():
+            r = term.func(self, **term.params) * (term.weight * self.dt)
+            self.rew_buf += r
+            self.episode_sums[name] += r
+
+    def _episode_log(self, env_ids: torch.Tensor) -> dict:
+        out = {}
+        for name, s in self.episode_sums.items():
+            out[f"Episode_Reward/{name}"] = s[env_ids].mean() / self.cfg.episode_length_s
+            s[env_ids] = 0.0
+        out["Episode_Termination/terminated"] = self.terminated[env_ids].float().mean()
+        out["Episode_Termination/time_out"] = self.time_out_buf[env_ids].float().mean()
+        return out
+
+    def reset_idx(self, env_ids: torch.Tensor) -> None:
+        """Reset the given envs: base at its origin, joints at default + U(-noise, noise), zero velocity."""
+        if len(env_ids) == 0:
+            return
+        k = len(env_ids)
+        noise = (torch.rand(k, self.num_actions, device=self.device, generator=self.torch_gen) * 2 - 1)
+        q = self.default_joint_pos + noise * torch.as_tensor(self.reset_noise_np, device=self.device, dtype=torch.float32)
+        q = torch.clamp(q, self.soft_joint_limits[:, 0], self.soft_joint_limits[:, 1])
+        jq = self.joint_q_all
+        jq[env_ids[:, None], self.q_index[None, :]] = q
+        if self.has_floating_base:
+            jq[env_ids, 0:3] = self.env_origins[env_ids] + torch.tensor([0.0, 0.0, self.cfg.robot.init_height],
+                                                                        device=self.device)
+            jq[env_ids, 3:7] = torch.tensor([0.0, 0.0, 0.0, 1.0], device=self.device)
+        self.joint_qd_all[env_ids] = 0.0
+        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        mask[env_ids] = True
+        newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0,
+                       mask=wp.from_torch(mask, dtype=wp.bool))
+        self.actions[env_ids] = 0.0
+        self.last_actions[env_ids] = 0.0
+        self.last_joint_vel[env_ids] = 0.0
+        self.actuator.target[env_ids] = q
+        self.episode_length_buf[env_ids] = 0
+        self._refresh()
+        self._task_reset(env_ids)
+
+    # ------------------------------------------------------------------------------------------------ obs
+    def _compute_observations(self) -> None:
+        groups = {}
+        for gname, group in self.cfg.observations.items():
+            parts = []
+            for term in group.terms.values():
+                x = term.func(self, **term.params) * term.scale
+                if gname == "policy" and group.enable_noise and term.noise is not None and term.noise.scale > 0:
+                    x = x + (torch.rand(x.shape, device=self.device, generator=self.torch_gen) * 2 - 1) * term.noise.scale
+                if term.clip is not None:
+                    x = torch.clamp(x, -term.clip, term.clip)
+                parts.append(x.reshape(self.num_envs, -1))
+            groups[gname] = torch.cat(parts, dim=-1)
+        self.obs_buf = TensorDict(groups, batch_size=[self.num_envs], device=self.device)
+
+    # ------------------------------------------------------------------------------------------------ hooks
+    def _task_reset(self, env_ids: torch.Tensor) -> None:
+        pass
+
+    def _task_post_physics(self) -> None:
+        pass
+
+    def _task_log(self) -> dict:
+        return {}
+
+    def close(self) -> None:
+        pass
+
+
+def _quat_to_mat_np(q) -> np.ndarray:
+    x, y, z, w = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])

@@ -1,0 +1,89 @@
+"""Generic observation and reward term functions: ``func(env, **params) -> Tensor(num_envs, ...)``."""
+
+from __future__ import annotations
+
+import torch
+
+from legged_badminton.utils.math import quat_rotate_inv
+
+
+# ------------------------------------------------------------------------------------------------ observations
+def base_lin_vel(env) -> torch.Tensor:
+    return env.base_lin_vel
+
+
+def base_ang_vel(env) -> torch.Tensor:
+    return env.base_ang_vel
+
+
+def projected_gravity(env) -> torch.Tensor:
+    return env.projected_gravity
+
+
+def joint_pos_rel(env) -> torch.Tensor:
+    return env.joint_pos - env.default_joint_pos
+
+
+def joint_vel(env) -> torch.Tensor:
+    return env.joint_vel
+
+
+def last_action(env) -> torch.Tensor:
+    return env.actions
+
+
+def base_height(env) -> torch.Tensor:
+    return (env.base_pos[:, 2] - env.terrain_height(env.base_pos[:, :2])).unsqueeze(-1)
+
+
+def ee_pos_base(env) -> torch.Tensor:
+    """Sweet-spot position relative to the base, in the base frame."""
+    return quat_rotate_inv(env.base_quat, env.ee_pos_w - env.base_pos)
+
+
+def ee_vel_base(env) -> torch.Tensor:
+    return quat_rotate_inv(env.base_quat, env.ee_vel_w)
+
+
+def domain_rand_params(env) -> torch.Tensor:
+    return torch.stack([env.friction_coeffs, env.added_base_mass], dim=-1)
+
+
+def arm_current(env) -> torch.Tensor:
+    return env.arm_current.unsqueeze(-1)
+
+
+# ------------------------------------------------------------------------------------------------ rewards
+def torques_l2(env) -> torch.Tensor:
+    return torch.sum(env.torques**2, dim=1)
+
+
+def joint_acc_l2(env) -> torch.Tensor:
+    return torch.sum(((env.joint_vel - env.last_joint_vel) / env.dt) ** 2, dim=1)
+
+
+def action_rate_l2(env) -> torch.Tensor:
+    return torch.sum((env.actions - env.last_actions) ** 2, dim=1)
+
+
+def collision(env) -> torch.Tensor:
+    """Number of penalized bodies' probe points touching the floor."""
+    return env.probe_contacts("penalized")
+
+
+def joint_pos_limits(env) -> torch.Tensor:
+    lo, hi = env.soft_joint_limits[:, 0], env.soft_joint_limits[:, 1]
+    return torch.sum((lo - env.joint_pos).clamp(min=0) + (env.joint_pos - hi).clamp(min=0), dim=1)
+
+
+def joint_torque_limits(env, soft_ratio: float = 0.9) -> torch.Tensor:
+    """Torque above ``soft_ratio`` x the effort limit (a soft constraint, as in the paper)."""
+    return torch.sum((env.torques.abs() - soft_ratio * env.actuator.effort_limit).clamp(min=0), dim=1)
+
+
+def termination(env) -> torch.Tensor:
+    return env.terminated.float()
+
+
+def base_orientation_l2(env) -> torch.Tensor:
+    return torch.sum(env.projected_gravity[:, :2] ** 2, dim=1)
