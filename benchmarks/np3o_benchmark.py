@@ -58,7 +58,13 @@ def base_train_cfg(method: str, num_steps_per_env: int = 24) -> dict:
             "hidden_dims": [64, 64],
             "activation": "elu",
             "obs_normalization": True,
-            "distribution_cfg": {"class_name": "HeteroscedasticGaussianDistribution", "init_std": 0.6, "std_type": "log"},
+            "distribution_cfg": {
+                "class_name": "HeteroscedasticGaussianDistribution",
+                "init_std": 0.6,
+                "std_type": "log",
+                # Actions are clipped by the env, so an unbounded std only buys entropy bonus: bound it.
+                "std_range": [0.01, 1.0],
+            },
         },
         "critic": {"class_name": "MLPModel", "hidden_dims": [64, 64], "activation": "elu", "obs_normalization": True},
     }
@@ -86,15 +92,19 @@ def evaluate(env, policy) -> dict:
 
 
 def run_one(method: str, seed: int, iterations: int, num_envs: int, penalty_weight: float, device: str,
-            kappa: float | None = None) -> dict:
+            kappa: float | None = None, cost_type: str | None = None) -> dict:
     from rsl_rl.runners import OnPolicyRunner
 
     from legged_badminton.algorithms.benchmark_task import PointMassSpeedCfg, PointMassSpeedEnv
 
     torch.manual_seed(seed)
     env_cfg = PointMassSpeedCfg(num_envs=num_envs, soft_penalty_weight=penalty_weight if method == "ppo_soft" else 0.0)
-    if kappa is not None:
-        env_cfg.constraints = {n: replace(t, kappa_init=kappa, kappa_max=kappa) for n, t in env_cfg.constraints.items()}
+    for name, term in env_cfg.constraints.items():
+        if kappa is not None:
+            term = replace(term, kappa_init=kappa, kappa_max=kappa)
+        if cost_type is not None:
+            term = replace(term, cost_type=cost_type)
+        env_cfg.constraints[name] = term
     env = PointMassSpeedEnv(env_cfg, device=device, seed=seed)
     runner = OnPolicyRunner(env, base_train_cfg(method), log_dir=None, device=device)
     alg = runner.alg
@@ -211,6 +221,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--num-envs", type=int, default=512)
     parser.add_argument("--penalty-weight", type=float, default=1.0)
+    parser.add_argument("--kappa", type=float, default=None, help="override the task's kappa (constant schedule)")
+    parser.add_argument("--cost-type", default=None, choices=("hinge", "indicator"), help="override the task's cost")
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     parser.add_argument("--out", default="docs")
@@ -228,7 +240,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for seed in args.seeds:
             for method in args.methods:
-                r = run_one(method, seed, args.iterations, args.num_envs, args.penalty_weight, args.device)
+                r = run_one(method, seed, args.iterations, args.num_envs, args.penalty_weight, args.device,
+                            kappa=args.kappa, cost_type=args.cost_type)
                 ev = r["eval"]
                 print(
                     f"{method:9s} seed {seed}: eval return {ev['episode_return']:7.2f}  "
@@ -249,6 +262,8 @@ def main(argv: list[str] | None = None) -> int:
             "seeds": args.seeds,
             "num_envs": args.num_envs,
             "penalty_weight": args.penalty_weight,
+            "kappa_override": args.kappa,
+            "cost_type_override": args.cost_type,
             "device": args.device,
             "torch": torch.__version__,
             "train_cfg": {m: base_train_cfg(m) for m in args.methods},
