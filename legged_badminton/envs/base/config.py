@@ -177,7 +177,7 @@ def anymal_dynaarm_robot() -> RobotCfg:
 
 @dataclass
 class AlgorithmCfg:
-    class_name: str = "PPO"
+    class_name: str = "legged_badminton.rl.ppo:PPO"
     value_loss_coef: float = 1.0
     use_clipped_value_loss: bool = True
     clip_param: float = 0.2
@@ -231,6 +231,7 @@ class TrainCfg:
             "std_type": "log" if self.state_dependent_std else "scalar",
         }
         alg = {k: v for k, v in self.algorithm.__dict__.items() if k != "extra"}
+        alg["entropy_coef_decay"] = self.entropy_coef_decay
         alg.update(self.algorithm.extra)
         alg["rnd_cfg"] = None
         alg["symmetry_cfg"] = None

@@ -87,6 +87,11 @@ class LeggedEnv:
         self._q_index = [robot.joint_q_start[i] for i in actuated]
         self._qd_index = [robot.joint_qd_start[i] for i in actuated]
         self.body_names = [lbl.rsplit("/", 1)[-1] for lbl in robot.body_label]
+        # parent body of every body (-1: world), for drawing the kinematic tree
+        self.body_parent = [-1] * robot.body_count
+        for j in range(robot.joint_count):
+            if robot.joint_child[j] >= 0:
+                self.body_parent[robot.joint_child[j]] = robot.joint_parent[j]
         self.base_body = self._body_index(cfg.robot.base_body, "robot.base_body")
         # default joint configuration (every joint must exist; unmatched joints default to 0)
         self.default_joint_pos_np = np.array(

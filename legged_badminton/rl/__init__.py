@@ -1,0 +1,1 @@
+"""Thin extensions of rsl-rl used by the training scripts."""
