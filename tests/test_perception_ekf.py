@@ -188,3 +188,16 @@ def test_reset_by_env_ids_and_peek_does_not_mutate():
     # After an env reset its clock may restart: earlier times are accepted again for that env.
     assert ekf.step(torch.zeros(3, dtype=F64), zs[0], torch.tensor([False, True, False])).pending.tolist() == \
         [False, True, False]
+
+
+def test_consecutive_gated_measurements_restart_the_track():
+    gen = torch.Generator().manual_seed(8)
+    ts, xs, zs = simulate(1, 30, gen, dt_range=(1 / 60, 1 / 60), process_noise=False)
+    ekf = ShuttleEKF(1, dtype=F64)
+    for k in range(15):
+        ekf.step(ts[k], zs[k], True)
+    jump = torch.tensor([0.0, 1.0, 0.0], dtype=F64)  # e.g. the first track locked onto a distractor 1 m off
+    infos = [ekf.step(ts[k], zs[k] + jump, True) for k in range(15, 20)]
+    assert [bool(i.gated[0]) for i in infos[:3]] == [True, True, True]
+    assert bool(infos[2].reset[0] and infos[2].pending[0]) and bool(infos[3].started[0])
+    assert (ekf.position[0] - (xs[19][0, :3] + jump)).norm() < 0.15  # now following the new, consistent track

@@ -93,15 +93,32 @@ class HSVShuttleDetector:
         return cv2.bitwise_or(cv2.inRange(hsv, self._lo1, self._hi1), cv2.inRange(hsv, self._lo2, self._hi2))
 
     def blobs(self, bgr: np.ndarray) -> np.ndarray:
-        """Candidate blobs (K, 3) = (u, v, area), largest first, at most ``max_candidates``."""
+        """Candidate blobs (K, 3) = (u, v, area), largest first, at most ``max_candidates``.
+
+        The centroid is refined to sub-pixel accuracy with a "redness" weight (R - max(G, B)) over the blob's
+        bounding box grown by 2 px, so partially covered edge pixels (below the HSV thresholds) count by coverage;
+        stereo depth at 6 m is ~7 px of disparity at 640 px width, so a tenth of a pixel matters.
+        """
         n, _, stats, centroids = cv2.connectedComponentsWithStats(self.mask(bgr), connectivity=8)
         if n <= 1:
             return np.zeros((0, 3))
         area = stats[1:, cv2.CC_STAT_AREA]
-        keep = (area >= self.thresholds.min_area) & (area <= self.thresholds.max_area)
-        cand = np.concatenate([centroids[1:][keep], area[keep, None]], 1)
-        order = np.argsort(-cand[:, 2])[: self.thresholds.max_candidates]
-        return cand[order]
+        keep = np.nonzero((area >= self.thresholds.min_area) & (area <= self.thresholds.max_area))[0]
+        keep = keep[np.argsort(-area[keep])][: self.thresholds.max_candidates]
+        out = np.zeros((len(keep), 3))
+        h, w = bgr.shape[:2]
+        for row, i in enumerate(keep):  # at most max_candidates blobs, on tiny ROIs
+            x, y, bw, bh = stats[1 + i, :4]
+            x0, y0, x1, y1 = max(x - 2, 0), max(y - 2, 0), min(x + bw + 2, w), min(y + bh + 2, h)
+            roi = bgr[y0:y1, x0:x1].astype(np.int16)
+            wt = np.clip(roi[..., 2] - np.maximum(roi[..., 0], roi[..., 1]) - 30, 0, None).astype(np.float64)
+            s = wt.sum()
+            if s > 0:
+                ys, xs = np.mgrid[y0:y1, x0:x1]
+                out[row] = ((wt * xs).sum() / s, (wt * ys).sum() / s, area[i])
+            else:
+                out[row] = (*centroids[1 + i], area[i])
+        return out
 
 
 @dataclass

@@ -13,7 +13,8 @@ Track life cycle per env: EMPTY --measurement--> PENDING --second measurement wi
 (two-point initialisation: position = last measurement, velocity = finite difference corrected by half a step
 of the model acceleration). A TRACKING or PENDING env with no accepted measurement for longer than
 ``reset_time`` falls back to EMPTY. Measurements whose squared Mahalanobis distance (NIS) exceeds the chi-square
-gate are rejected and leave the state untouched. Invalid input (non-finite measurement or time, a time before the
+gate are rejected and leave the state untouched; ``max_consecutive_gated`` rejections in a row mean the track
+itself is wrong (e.g. a bad two-point start), and it restarts from the latest measurement. Invalid input (non-finite measurement or time, a time before the
 state's time, or a measurement not later than the previous one) is masked out and reported; it never changes the
 state.
 
@@ -46,6 +47,7 @@ class EKFConfig:
     gate_probability: float = 0.999  # chi-square(3) quantile of the NIS gate; 1.0 disables gating
     init_velocity_std: float = 0.3  # m/s extra velocity std at two-point init (finite-difference model error)
     max_init_speed: float = 45.0  # m/s; a faster two-point velocity means one of the points is an outlier
+    max_consecutive_gated: int = 3  # this many gated measurements in a row: the track is wrong, restart from them
     substeps: int = 2  # RK4 substeps per prediction
     L: float = DEFAULT_L
     g: float = DEFAULT_G
@@ -56,7 +58,7 @@ class EKFConfig:
                 raise PerceptionConfigError(f"EKFConfig.{name}: expected > 0, got {getattr(self, name)}")
         if not 0 < self.gate_probability <= 1:
             raise PerceptionConfigError(f"EKFConfig.gate_probability: expected in (0, 1], got {self.gate_probability}")
-        if self.substeps < 1 or self.init_velocity_std < 0:
+        if self.substeps < 1 or self.init_velocity_std < 0 or self.max_consecutive_gated < 1:
             raise PerceptionConfigError("EKFConfig: substeps must be >= 1 and init_velocity_std >= 0")
 
     @property
@@ -72,7 +74,7 @@ class EKFStepInfo:
     gated: torch.Tensor  # measurement rejected by the Mahalanobis gate
     started: torch.Tensor  # track initialised (second point) this step
     pending: torch.Tensor  # measurement stored as first point of a new track
-    reset: torch.Tensor  # track dropped this step (no accepted measurement for > reset_time)
+    reset: torch.Tensor  # track dropped (no accepted measurement for > reset_time, or max_consecutive_gated hit)
     invalid: torch.Tensor  # a detection was flagged but the measurement or its time was invalid
     bad_time: torch.Tensor  # the step's time was non-finite or before the state's time (nothing done)
     nis: torch.Tensor  # normalised innovation squared (NaN where no innovation was computed)
@@ -99,6 +101,7 @@ class ShuttleEKF:
         self.status = torch.zeros(n, dtype=torch.long, device=self.device)
         self.pending_z = torch.zeros(n, 3, **kw)
         self.num_updates = torch.zeros(n, dtype=torch.long, device=self.device)
+        self.num_gated = torch.zeros(n, dtype=torch.long, device=self.device)  # consecutive gated measurements
         self._eye6 = torch.eye(6, **kw)
         self._r = torch.eye(3, **kw) * self.config.measurement_noise_std ** 2
 
@@ -122,6 +125,7 @@ class ShuttleEKF:
             else self._mask(env_mask)
         self.status.masked_fill_(m, EMPTY)
         self.num_updates.masked_fill_(m, 0)
+        self.num_gated.masked_fill_(m, 0)
         self.t_meas.masked_fill_(m, -math.inf)
         self.t_accept.masked_fill_(m, -math.inf)
 
@@ -238,8 +242,11 @@ class ShuttleEKF:
         P_init = torch.cat([torch.cat([self._r.expand_as(pv), pv], -1), torch.cat([pv, vv], -1)], -2)
         x_init = torch.cat([z_safe, v0], -1)
 
-        # 5. EMPTY envs with a measurement store it as the first point.
-        new_pending = ((status == EMPTY) & meas) | restart_pending
+        # 5. EMPTY envs with a measurement store it as the first point; so does a track whose gate rejected
+        #    max_consecutive_gated measurements in a row (the track, not the measurements, is wrong).
+        lockout = gated & (self.num_gated + 1 >= cfg.max_consecutive_gated)
+        new_pending = ((status == EMPTY) & meas) | restart_pending | lockout
+        reset = reset | lockout
 
         # Commit (in place, for CUDA-graph capture).
         tracked = tracking & ~bad_time
@@ -258,6 +265,7 @@ class ShuttleEKF:
         self.t_meas.copy_(torch.where(used, t, torch.where(reset, torch.full_like(t, -math.inf), self.t_meas)))
         got = accept | start | new_pending
         self.t_accept.copy_(torch.where(got, t, self.t_accept))
+        self.num_gated.copy_(torch.where(gated & ~lockout, self.num_gated + 1, torch.zeros_like(self.num_gated)))
         self.num_updates.copy_(torch.where(reset | new_pending, torch.zeros_like(self.num_updates),
                                            self.num_updates + (accept | start).long()))
         nan = torch.full_like(nis, float("nan"))

@@ -57,6 +57,6 @@ def render_stereo_pair(rig: StereoRig, p_cam: np.ndarray | None, background_left
             # Sub-pixel drawing (shift=4 bits) so the centroid moves continuously with the true projection.
             cv2.circle(img, (int(round(u * 16)), int(round(v * 16))), int(round(r * 16)), SHUTTLE_BGR, -1,
                        lineType=cv2.LINE_AA, shift=4)
-        noise = rng.normal(0.0, pixel_noise_std, img.shape)
+        noise = rng.standard_normal(img.shape, dtype=np.float32) * np.float32(pixel_noise_std)
         out.append(np.clip(img.astype(np.float32) + noise, 0, 255).astype(np.uint8))
     return out[0], out[1]
