@@ -55,6 +55,8 @@ class Nominal:
     limit: np.ndarray  # [N·m] drive torque clamp, inf = none
     ratio: float  # belt ratio (0: independent joints)
     present: tuple[str, ...] = ()  # effects the nominal already contains (never reported as missing)
+    sat: np.ndarray | None = None  # DC-motor law: stall torque [N·m] (None: constant clamp only)
+    omega_lim: np.ndarray | None = None  # DC-motor law: no-load speed [rad/s]
 
 
 def _dynaarm_spec() -> RobotSpec:
@@ -80,16 +82,14 @@ def _dynaarm_spec() -> RobotSpec:
 
 def _default_gains(names) -> tuple[np.ndarray, np.ndarray]:
     """Default arm PD gains: the project's actuator config when present, else the B5 third-party figures."""
-    try:
-        from legged_badminton.actuators import default_arm_gains  # type: ignore[attr-defined]
+    res = _project_actuators(names)
+    return res.kp.astype(float), res.kd.astype(float)
 
-        kp, kd = default_arm_gains(names)
-        return np.asarray(kp, dtype=float), np.asarray(kd, dtype=float)
-    except ImportError:
-        pass
-    table = {"SH_ROT": (200.0, 20.0), "SH_FLE": (200.0, 20.0), "EL_FLE": (200.0, 20.0),
-             "FA_ROT": (40.0, 1.5), "WRIST_1": (40.0, 1.5), "WRIST_2": (20.0, 0.9)}
-    return np.array([table[n][0] for n in names]), np.array([table[n][1] for n in names])
+
+def _project_actuators(names):
+    from legged_badminton.actuators import dynaarm, resolve_actuators
+
+    return resolve_actuators({"arm": dynaarm()}, list(names))
 
 
 ROBOTS = {"dynaarm": _dynaarm_spec}
@@ -113,20 +113,19 @@ def nominal_model(spec: RobotSpec, kind: str) -> Nominal:
 
 
 def _project_nominal(spec: RobotSpec) -> Nominal:
-    """The arm as the training env simulates it, read from the project's actuator config."""
-    try:
-        from legged_badminton.actuators import project_arm_nominal  # type: ignore[attr-defined]
-    except ImportError:
-        raise ConfigError("nominal: 'project' needs legged_badminton.actuators (the project's actuator model), "
-                          "which provides no arm parameters in this checkout") from None
-    p = project_arm_nominal(spec.joint_names)
-    present = tuple(n for n, on in (("coulomb_friction", np.any(p["friction"] > 0)),
-                                    ("viscous_damping", np.any(p["damping"] > 0)),
-                                    ("armature", np.any(p["armature"] > 0)),
-                                    ("torque_limit", np.any(np.isfinite(p["limit"]))),
-                                    ("belt_coupling", p["ratio"] != 0.0)) if on)
-    return Nominal("project", np.asarray(p["friction"], float), np.asarray(p["damping"], float),
-                   np.asarray(p["armature"], float), np.asarray(p["limit"], float), float(p["ratio"]), present)
+    """The arm as the training env simulates it: the project's DynaArm actuator config (friction, joint damping,
+    armature, DC-motor torque-speed clamp, belt ratio)."""
+    res = _project_actuators(spec.joint_names)
+    el = spec.joint_names.index(spec.belt_pair[1]) if spec.belt_pair else None
+    ratio = float(res.belt_ratio[el]) if el is not None and res.belt_driver[el] >= 0 else 0.0
+    present = tuple(n for n, on in (("coulomb_friction", np.any(res.friction > 0)),
+                                    ("viscous_damping", np.any(res.joint_damping > 0)),
+                                    ("armature", np.any(res.armature > 0)),
+                                    ("torque_limit", True),
+                                    ("belt_coupling", ratio != 0.0)) if on)
+    return Nominal("project", res.friction.astype(float), res.joint_damping.astype(float),
+                   res.armature.astype(float), res.tau_lim.astype(float), ratio, present,
+                   sat=res.tau_sat.astype(float), omega_lim=res.omega_lim.astype(float))
 
 
 def null_params(n_worlds: int, n_joints: int) -> dict[str, np.ndarray]:
@@ -160,6 +159,8 @@ def _drive_torque(
     kd: wp.array2d[float],
     half_width: wp.array2d[float],
     limit: wp.array2d[float],
+    sat: wp.array[float],
+    omega_lim: wp.array[float],
     ratio: wp.array[float],
     implicit_d: wp.array2d[float],
     n_joints: int,
@@ -176,9 +177,11 @@ def _drive_torque(
     for j in range(n_joints):
         e = q_cmd[w, j] - q[base + j]
         ed = qd_cmd[w, j] - qd[base + j]
+        om = qd[base + j]
         if j == el and sh >= 0:
             e = e + r * (q_cmd[w, sh] - q[base + sh])
             ed = ed + r * (qd_cmd[w, sh] - qd[base + sh])
+            om = om + r * qd[base + sh]
         hw = half_width[w, j]
         # backlash as a dead zone of the position error: no spring torque inside the play
         if e > hw:
@@ -189,7 +192,10 @@ def _drive_torque(
             e = 0.0
         tau = kp[w, j] * e + kd[w, j] * ed
         lim = limit[w, j]
-        joint_f[base + j] = wp.clamp(tau, -lim, lim)
+        # DC-motor torque-speed law of the nominal (sat = inf for a constant clamp), then the limit
+        hi = wp.min(wp.max(sat[j] * (1.0 - om / omega_lim[j]), 0.0), lim)
+        lo = wp.max(wp.min(sat[j] * (-1.0 - om / omega_lim[j]), 0.0), -lim)
+        joint_f[base + j] = wp.clamp(tau, lo, hi)
     if sh >= 0 and el >= 0:
         joint_f[base + sh] = joint_f[base + sh] + r * joint_f[base + el]
     # the diagonal of the drive damping is also written into joint_damping, which MuJoCo integrates
@@ -255,6 +261,10 @@ class BatchedReplay:
         self._wp = {k: wp.zeros((N, J), dtype=float, device=d) for k in
                     ("kp", "kd", "half_width", "limit", "implicit_d")}
         self._ratio = wp.zeros(N, dtype=float, device=d)
+        nom = self.nominal
+        big = np.full(J, 1e9, np.float32)
+        self._sat = wp.array(big if nom.sat is None else nom.sat.astype(np.float32), device=d)
+        self._omega_lim = wp.array(big if nom.omega_lim is None else nom.omega_lim.astype(np.float32), device=d)
 
     # -- parameters ------------------------------------------------------------------------------
     def set_params(self, params: dict[str, np.ndarray], kp: np.ndarray, kd: np.ndarray) -> None:
@@ -333,7 +343,7 @@ class BatchedReplay:
             for _ in range(self.substeps):
                 wp.launch(_drive_torque, dim=N, device=self.device, inputs=[
                     self.state0.joint_q, self.state0.joint_qd, qc_all[i], qdc_all[i], w["kp"], w["kd"],
-                    w["half_width"], w["limit"], self._ratio, w["implicit_d"], J, self._sh, self._el, self.control.joint_f])
+                    w["half_width"], w["limit"], self._sat, self._omega_lim, self._ratio, w["implicit_d"], J, self._sh, self._el, self.control.joint_f])
                 self.solver.step(self.state0, self.state1, self.control, None, self.sim_dt)
                 self.state0, self.state1 = self.state1, self.state0
                 i += 1
@@ -345,7 +355,8 @@ class BatchedReplay:
 
 
 def choose_substeps(spec: RobotSpec, dt: float, poses: np.ndarray | None = None, max_sub: int = 8) -> int:
-    """Substeps per sample so the explicit PD stiffness stays well inside the stable range: ω·h ≤ 0.8.
+    """Substeps per sample so the explicit PD stiffness stays accurate: ω·h ≤ 0.25 (0.8 is stable
+    but leaves a discretisation error that a fitted damping would absorb in null cases).
 
     ω² is the largest generalized eigenvalue of (Kp, M(q)) over a few poses (MuJoCo mass matrix);
     coupled modes such as coaxial forearm/wrist joints are much stiffer than any single joint.
@@ -368,7 +379,7 @@ def choose_substeps(spec: RobotSpec, dt: float, poses: np.ndarray | None = None,
         mujoco.mj_fullM(mj, data, m_full)
         a = kp_half[:, None] * np.linalg.inv(m_full) * kp_half[None, :]  # K^½ M⁻¹ K^½, symmetric
         omega2 = max(omega2, float(np.linalg.eigvalsh(a).max()))
-    h_max = 0.8 / np.sqrt(max(omega2, 1e-12))
+    h_max = 0.25 / np.sqrt(max(omega2, 1e-12))
     return int(np.clip(np.ceil(dt / h_max), 1, max_sub))
 
 

@@ -1,0 +1,82 @@
+"""Score ``diagnose`` on concealed cases (``conceal`` output): top-1 effect accuracy, null false positives,
+median parameter error and held-out gap closed (RMSE_nominal - RMSE_fitted) / (RMSE_nominal - RMSE_truth)."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from legged_badminton.errors import InputError
+from legged_badminton.sysid import diagnose as dg
+from legged_badminton.sysid import recording, report
+from legged_badminton.sysid.sim import nominal_model, robot_spec
+
+
+def _param_errors(sel: list, truth: list, names) -> list[float]:
+    errs = []
+    tmap = {t["effect"]: t["params"] for t in truth}
+    for s in sel:
+        if s["effect"] not in tmap:
+            continue
+        for p, v in s["params"].items():
+            tv = np.asarray(tmap[s["effect"]][p], float)
+            if "value" in v:
+                errs.append(abs(v["value"] - float(tv)) / max(abs(float(tv)), 1e-9))
+            else:
+                for j, vv in v.items():
+                    t = tv[names.index(j)]
+                    null = 1.0 if p.endswith("_scale") else 0.0
+                    if np.isfinite(t) and abs(t - null) > 1e-9:
+                        # scales: error relative to the deviation from 1; others relative to the value
+                        ref = abs(t - null) if p.endswith("_scale") else abs(t)
+                        errs.append(abs(vv["value"] - t) / ref)
+    return errs
+
+
+def run(case_dir: str | Path, nominal: str = "ideal", log=print) -> dict:
+    case_dir = Path(case_dir)
+    cases = sorted((case_dir / "cases").glob("*.npz"))
+    if not cases:
+        raise InputError(f"{case_dir}: no cases/*.npz (write them with `conceal --cases N --out {case_dir}`)")
+    spec = robot_spec("dynaarm")
+    nom = nominal_model(spec, nominal)
+    rows = []
+    for c in cases:
+        t0 = time.time()
+        rec = recording.load(c, spec.joint_names)
+        diag = dg.diagnose(rec, spec, nom, log=lambda *a: None)
+        rep = report.write(diag, case_dir / "reports" / c.stem, str(c), nominal)
+        elapsed = time.time() - t0
+        ans = json.loads((case_dir / "answers" / f"{c.stem}.json").read_text())  # read only for scoring
+        truth = ans["effects"]
+        tnames = [t["effect"] for t in truth]
+        top = rep["selected"][0]["effect"] if rep["selected"] else None
+        st = np.array(diag.split["heldout_starts"])
+        tp = {t["effect"]: {k: np.asarray(v, float) if np.ndim(v) else float(v) for k, v in t["params"].items()}
+              for t in truth}
+        gap = None
+        if truth:
+            err_t = dg.window_errors(diag.data, dg.replay_windows(diag.data, [tp], st, diag.traces["n"]), st)[0]
+            r_truth = float(np.sqrt(np.mean(err_t)))
+            r_nom, r_fit = rep["rmse"]["nominal"]["heldout"]["overall"], rep["rmse"]["fitted"]["heldout"]["overall"]
+            gap = (r_nom - r_fit) / (r_nom - r_truth) if r_nom - r_truth > 1e-12 else None
+        row = {"case": c.stem, "truth": tnames, "selected": [s["effect"] for s in rep["selected"]], "top1": top,
+               "correct": (top in tnames) if truth else (top is None), "param_errors": _param_errors(rep["selected"], truth, list(spec.joint_names)),
+               "gap_closed": gap, "seconds": round(elapsed, 1)}
+        rows.append(row)
+        log(json.dumps(row))
+    eff = [r for r in rows if r["truth"]]
+    null = [r for r in rows if not r["truth"]]
+    perr = [e for r in eff for e in r["param_errors"]]
+    gaps = [r["gap_closed"] for r in eff if r["gap_closed"] is not None]
+    summary = {"cases": len(rows), "effect_cases": len(eff), "null_cases": len(null),
+               "top1_accuracy": float(np.mean([r["correct"] for r in eff])) if eff else None,
+               "null_false_positive": float(np.mean([not r["correct"] for r in null])) if null else None,
+               "median_param_error": float(np.median(perr)) if perr else None,
+               "median_gap_closed": float(np.median(gaps)) if gaps else None,
+               "median_seconds": float(np.median([r["seconds"] for r in rows]))}
+    (case_dir / "benchmark.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=1))
+    return {"summary": summary, "rows": rows}

@@ -1,0 +1,199 @@
+"""Concealed test data: "real" recordings from an independent truth simulator with hidden effects.
+
+The truth simulator shares nothing with the diagnosis replay but the robot description and the written
+effect definitions (docs/sysid.md): it runs C MuJoCo (not Newton / MuJoCo-Warp) with the RK4 integrator at
+4 kHz (the replay: implicit-damping Euler steps at the sample rate), computes the drive explicitly in its
+own numpy code, and adds sensor noise. Answers go to a separate ``answers/`` folder the tool never reads.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from legged_badminton.errors import ConfigError
+from legged_badminton.sysid import excite
+from legged_badminton.sysid.effects import EFFECTS
+from legged_badminton.sysid.sim import RobotSpec, robot_spec
+
+TRUTH_RATE = 4000.0
+Q_NOISE = 2.5e-5  # [rad] encoder accuracy (robot_figures.md B5: ±25 µrad)
+QD_NOISE = 2e-3  # [rad/s]
+
+
+class TruthSim:
+    """C-MuJoCo arm with explicit drives and the hidden effects."""
+
+    def __init__(self, spec: RobotSpec, effects: dict[str, dict], rate: float = TRUTH_RATE):
+        import mujoco
+
+        self.mj = mujoco
+        self.spec = spec
+        self.m = mujoco.MjModel.from_xml_path(spec.mjcf)
+        self.m.opt.timestep = 1.0 / rate
+        self.m.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
+        self.m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+        self.d = mujoco.MjData(self.m)
+        J = len(spec.joint_names)
+        self.J = J
+        self.p = {"friction": np.zeros(J), "damping": np.zeros(J), "armature": np.zeros(J), "delay": np.zeros(J),
+                  "width": np.zeros(J), "limit": np.full(J, np.inf), "ratio": 0.0, "mass": 0.0,
+                  "kp_scale": np.ones(J), "kd_scale": np.ones(J), "offset": np.zeros(J)}
+        for params in effects.values():
+            for k, v in params.items():
+                self.p[k] = np.asarray(v, dtype=float) if np.ndim(v) else float(v)
+        self.m.dof_frictionloss[:] += self.p["friction"]
+        self.m.dof_damping[:] += self.p["damping"]
+        self.m.dof_armature[:] += self.p["armature"]
+        bid = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_BODY, spec.payload_body)
+        self.m.body_mass[bid] += self.p["mass"]  # point mass at the racket's centre of mass
+        names = spec.joint_names
+        self.sh, self.el = names.index(spec.belt_pair[0]), names.index(spec.belt_pair[1])
+
+    def _drive(self, q, qd, qc, qdc, kp, kd):
+        p = self.p
+        r = p["ratio"]
+        e, ed = qc - q, qdc - qd
+        e[self.el] += r * e[self.sh]
+        ed[self.el] += r * ed[self.sh]
+        h = 0.5 * p["width"]
+        e = np.where(e > h, e - h, np.where(e < -h, e + h, 0.0))
+        tau = np.clip(kp * p["kp_scale"] * e + kd * p["kd_scale"] * ed, -p["limit"], p["limit"])
+        out = tau.copy()
+        out[self.sh] += r * tau[self.el]
+        return out
+
+    def run(self, t: np.ndarray, q_cmd: np.ndarray, qd_cmd: np.ndarray, kp: np.ndarray, kd: np.ndarray,
+            rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Simulate the command stream; returns logged q, qd (with noise and encoder offset) and the
+        applied drive torque at the sample times."""
+        mj, m, d, p = self.mj, self.m, self.d, self.p
+        h = m.opt.timestep
+        mj.mj_resetData(m, d)
+        # start at rest where the first command holds the arm statically (a settled robot)
+        d.qpos[:] = q_cmd[0] - p["offset"] * 0.0
+        for _ in range(int(1.0 / h)):
+            d.qfrc_applied[:] = self._drive(d.qpos.copy(), d.qvel.copy(), q_cmd[0].copy(), qd_cmd[0].copy(), kp, kd)
+            mj.mj_step(m, d)
+        d.time = t[0]
+        T = len(t)
+        out_q, out_qd, out_tau = np.zeros((T, self.J)), np.zeros((T, self.J)), np.zeros((T, self.J))
+        n_sub = int(round((t[1] - t[0]) / h))
+        t0 = t[0]
+        dts = t[1] - t[0]
+        for k in range(T):
+            out_q[k] = d.qpos
+            out_qd[k] = d.qvel
+            for s in range(n_sub):
+                tn = t0 + (k * n_sub + s) * h
+                # command stream as the drive sees it after the transport delay (latest sample <= tn - delay)
+                idx = np.clip(np.floor((tn - p["delay"] - t0) / dts + 1e-6).astype(int), 0, T - 1)
+                cols = np.arange(self.J)
+                tau = self._drive(d.qpos.copy(), d.qvel.copy(), q_cmd[idx, cols], qd_cmd[idx, cols], kp, kd)
+                if s == 0:
+                    out_tau[k] = tau
+                d.qfrc_applied[:] = tau
+                mj.mj_step(m, d)
+        out_q = out_q + p["offset"] + rng.normal(0, Q_NOISE, out_q.shape)
+        out_qd = out_qd + rng.normal(0, QD_NOISE, out_qd.shape)
+        return out_q, out_qd, out_tau
+
+
+def _pick_joints(rng, J, lo=1, hi=3):
+    n = int(rng.integers(lo, hi + 1))
+    return np.sort(rng.choice(J, n, replace=False))
+
+
+def random_effect(name: str, spec: RobotSpec, rng: np.random.Generator, tau_max: np.ndarray) -> dict:
+    """Random parameters of one effect, sized so the effect is physically plausible for the DynaArm."""
+    J = len(spec.joint_names)
+    big = np.array([n in ("SH_ROT", "SH_FLE", "EL_FLE") for n in spec.joint_names])
+    js = _pick_joints(rng, J)
+    vec = lambda null: np.full(J, null, dtype=float)  # noqa: E731
+    if name == "coulomb_friction":
+        v = vec(0.0)
+        v[js] = np.where(big[js], rng.uniform(1.0, 4.0, len(js)), rng.uniform(0.15, 0.6, len(js)))
+        return {"friction": v}
+    if name == "viscous_damping":
+        v = vec(0.0)
+        v[js] = np.where(big[js], rng.uniform(1.0, 5.0, len(js)), rng.uniform(0.05, 0.3, len(js)))
+        return {"damping": v}
+    if name == "armature":
+        v = vec(0.0)
+        v[js] = np.where(big[js], rng.uniform(0.05, 0.3, len(js)), rng.uniform(0.005, 0.03, len(js)))
+        return {"armature": v}
+    if name == "actuation_delay":
+        return {"delay": vec(rng.uniform(0.004, 0.02))}  # one transport delay for all drives
+    if name == "backlash":
+        v = vec(0.0)
+        v[js] = rng.uniform(0.01, 0.04, len(js))
+        return {"width": v}
+    if name == "torque_limit":
+        v = vec(np.inf)
+        js = _pick_joints(rng, J, 1, 2)
+        v[js] = rng.uniform(0.5, 0.75, len(js)) * tau_max[js]
+        return {"limit": v}
+    if name == "belt_coupling":
+        return {"ratio": float(rng.uniform(0.6, 1.2))}
+    if name == "payload_mass":
+        return {"mass": float(rng.uniform(0.3, 1.5))}
+    if name == "gain_mismatch":
+        kp, kd = vec(1.0), vec(1.0)
+        s = rng.choice([-1, 1], len(js))
+        kp[js] = 1 + s * rng.uniform(0.2, 0.5, len(js))
+        kd[js] = 1 + s * rng.uniform(0.2, 0.5, len(js))
+        return {"kp_scale": kp, "kd_scale": kd}
+    if name == "encoder_offset":
+        v = vec(0.0)
+        v[js] = rng.choice([-1, 1], len(js)) * rng.uniform(0.01, 0.05, len(js))
+        return {"offset": v}
+    raise ConfigError(f"conceal: unknown effect {name!r}")
+
+
+def make_case(spec: RobotSpec, effect_names: list[str], seed: int, duration: float) -> tuple[dict, dict]:
+    """One concealed case: (recording arrays, answer)."""
+    rng = np.random.default_rng(seed)
+    cmds = excite.generate(spec, duration=duration, seed=seed)
+    t, qc = cmds["t"], cmds["q_cmd"]
+    qdc = np.zeros_like(qc)
+    kp, kd = spec.kp, spec.kd
+    tau_max = np.ones(len(spec.joint_names))
+    if "torque_limit" in effect_names:
+        _, _, tau0 = TruthSim(spec, {}).run(t, qc, qdc, kp, kd, np.random.default_rng(0))
+        tau_max = np.percentile(np.abs(tau0), 99, axis=0)
+    effects = {n: random_effect(n, spec, rng, tau_max) for n in effect_names}
+    q, qd, _ = TruthSim(spec, effects).run(t, qc, qdc, kp, kd, rng)
+    rec = {"t": t, "joint_names": cmds["joint_names"], "q": q, "qd": qd, "q_cmd": qc, "segment": cmds["segment"],
+           "kp": kp, "kd": kd, "robot": np.array(spec.name), "fixed_base": np.array(True)}
+    answer = {"effects": [{"effect": n, "params": {k: np.asarray(v).tolist() for k, v in p.items()}}
+                          for n, p in effects.items()], "seed": seed, "duration": duration}
+    return rec, answer
+
+
+def generate_cases(out: str | Path, n_cases: int, robot: str = "dynaarm", duration: float = 20.0, seed: int = 0,
+                   null_share: float = 0.2, pair_share: float = 0.2) -> list[str]:
+    """Write ``n_cases`` cases: ``out/cases/<id>.npz`` and ``out/answers/<id>.json``."""
+    if n_cases < 1:
+        raise ConfigError(f"conceal.cases: expected >= 1, got {n_cases}")
+    spec = robot_spec(robot)
+    out = Path(out)
+    rng = np.random.default_rng(seed)
+    ids = []
+    for i in range(n_cases):
+        u = rng.uniform()
+        if u < null_share:
+            names = []
+        elif u < null_share + pair_share:
+            names = [str(x) for x in rng.choice(EFFECTS, 2, replace=False)]
+        else:
+            names = [str(EFFECTS[(i + seed) % len(EFFECTS)])]  # cycle so every effect is covered
+        cid = f"case{i:03d}"
+        rec, ans = make_case(spec, names, seed * 1000 + i, duration)
+        (out / "cases").mkdir(parents=True, exist_ok=True)
+        (out / "answers").mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(out / "cases" / f"{cid}.npz", **rec)
+        (out / "answers" / f"{cid}.json").write_text(json.dumps(ans, indent=1))
+        ids.append(cid)
+    return ids

@@ -1,0 +1,105 @@
+"""CMA-ES (pycma) over effect parameters, several hypotheses in lock-step, each population as parallel worlds.
+
+A hypothesis is a set of (effect, joints). Its search vector lives in [0, 1]^n (each coordinate mapped
+linearly to the effect's bounds), so one step size fits all units. Every generation all hypotheses'
+populations are evaluated in one batched replay (population × windows worlds).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cma
+import numpy as np
+
+from legged_badminton.sysid.effects import LIB
+
+
+@dataclass
+class Hypothesis:
+    effects: dict[str, list[int]]  # effect -> joint indices it acts on (robot-level effects: [])
+    n_joints: int
+    seed: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)  # effect -> param -> (J,) or scalar
+    upper_override: dict[tuple[str, str], float] = field(default_factory=dict)
+
+    def coords(self) -> list[tuple[str, str, int | None, float, float]]:
+        """(effect, param, joint or None, lower, upper) per search coordinate."""
+        out = []
+        for eff, joints in self.effects.items():
+            e = LIB[eff]
+            for pi, pname in enumerate(e.params):
+                lo, hi = e.lower[pi], self.upper_override.get((eff, pname), e.upper[pi])
+                if e.per_joint:
+                    out += [(eff, pname, j, lo, hi) for j in joints]
+                else:
+                    out.append((eff, pname, None, lo, hi))
+        return out
+
+    def decode(self, x: np.ndarray) -> dict[str, dict[str, np.ndarray]]:
+        """Search vector -> {effect: {param: value}} with null values on untouched joints."""
+        out: dict[str, dict[str, np.ndarray]] = {}
+        for eff in self.effects:
+            e = LIB[eff]
+            out[eff] = {p: (np.full(self.n_joints, e.null[i]) if e.per_joint else float(e.null[i]))
+                        for i, p in enumerate(e.params)}
+        for xi, (eff, pname, j, lo, hi) in zip(np.clip(x, 0, 1), self.coords()):
+            v = lo + xi * (hi - lo)
+            if j is None:
+                out[eff][pname] = float(v)
+            else:
+                out[eff][pname][j] = v
+        return out
+
+    def encode(self, params: dict[str, dict[str, np.ndarray]]) -> np.ndarray:
+        x = []
+        for eff, pname, j, lo, hi in self.coords():
+            v = params.get(eff, {}).get(pname)
+            if v is None:
+                v = LIB[eff].null[LIB[eff].params.index(pname)]
+            v = float(v if j is None else np.asarray(v)[j])
+            v = lo if not np.isfinite(v) else v
+            x.append((v - lo) / (hi - lo))
+        return np.clip(np.array(x), 0.02, 0.98)
+
+    def label(self) -> str:
+        return "+".join(self.effects)
+
+
+def fit_lockstep(hyps: list[Hypothesis], cost_fn, generations: int = 15, popsize: int | None = None,
+                 sigma0: float = 0.15, seed: int = 1) -> list[dict]:
+    """Run one CMA-ES per hypothesis; ``cost_fn(list of (hyp index, params)) -> costs`` evaluates all
+    candidates of a generation in one batch. Returns per hypothesis the best params, cost and std."""
+    ess = []
+    for h in hyps:
+        x0 = h.encode(h.seed)
+        opts = {"bounds": [0.0, 1.0], "seed": seed, "verbose": -9, "tolfun": 1e-4}
+        if popsize:
+            opts["popsize"] = popsize
+        ess.append(cma.CMAEvolutionStrategy(x0, sigma0, opts))
+    best = [(np.inf, h.encode(h.seed)) for h in hyps]
+    for _ in range(generations):
+        active = [i for i, es in enumerate(ess) if not es.stop()]
+        if not active:
+            break
+        asks = {i: ess[i].ask() for i in active}
+        batch = [(i, hyps[i].decode(np.asarray(x))) for i in active for x in asks[i]]
+        costs = cost_fn(batch)
+        k = 0
+        for i in active:
+            c = costs[k:k + len(asks[i])]
+            k += len(asks[i])
+            ess[i].tell(asks[i], list(map(float, c)))
+            j = int(np.argmin(c))
+            if c[j] < best[i][0]:
+                best[i] = (float(c[j]), np.asarray(asks[i][j]))
+    out = []
+    for h, es, (c, x) in zip(hyps, ess, best):
+        # search-distribution spread at the end, mapped to physical units (a scale of how well the data
+        # pin the parameter; not a formal confidence interval)
+        std = es.sigma * np.sqrt(np.diag(es.C)) if hasattr(es, "C") else np.full(len(x), es.sigma)
+        hi = h.decode(np.clip(x + std, 0, 1))
+        lo = h.decode(np.clip(x - std, 0, 1))
+        unc = {e: {p: np.abs(np.asarray(hi[e][p], float) - np.asarray(lo[e][p], float)) / 2 for p in hi[e]}
+               for e in hi}
+        out.append({"params": h.decode(x), "cost": c, "std": unc, "x": x})
+    return out

@@ -1,0 +1,148 @@
+"""Report directory: report.json, report.md and PNG plots (time overlays, joint x time residual map, FRF).
+
+Written into a temporary directory that is renamed into place at the end, so a failure leaves nothing.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from scipy.signal import csd, welch
+
+from legged_badminton.sysid.diagnose import Diagnosis
+from legged_badminton.sysid.locate import locate
+
+
+def build(diag: Diagnosis, real_path: str, nominal: str) -> dict:
+    d = diag.data
+    names = d.spec.joint_names
+    loc = locate(d.rec.t, diag.screen["residual"], d.q, d.qd, d.qdd, names)
+    return {
+        "recording": str(real_path), "robot": d.spec.name, "nominal": nominal,
+        "nominal_effects_present": list(d.nominal.present),
+        "mismatch": loc["mismatch"], "conditions": loc["conditions"], "bands": loc["bands"],
+        "hypotheses": diag.hypotheses, "selected": diag.selected,
+        "verdict": ("no significant missing effect" if not diag.selected else
+                    "missing: " + ", ".join(s["effect"] for s in diag.selected)),
+        "confounds": diag.confounds, "rmse": diag.rmse, "split": diag.split,
+        "units": {"friction": "N·m", "damping": "N·m·s/rad", "armature": "kg·m²", "delay": "s", "width": "rad",
+                  "limit": "N·m", "ratio": "-", "mass": "kg", "kp_scale": "-", "kd_scale": "-", "offset": "rad"},
+    }, loc
+
+
+def _markdown(rep: dict) -> str:
+    L = [f"# Sim-to-real diagnosis: {rep['recording']}", "", f"Nominal model: `{rep['nominal']}`. "
+         f"**Verdict: {rep['verdict']}.**", ""]
+    L += ["## Selected effects", ""]
+    if not rep["selected"]:
+        L.append("None: no candidate improved the held-out output error enough.")
+    for s in rep["selected"]:
+        L.append(f"- **{s['effect']}** on {', '.join(s['joints'])}")
+        for p, v in s["params"].items():
+            if "value" in v:
+                L.append(f"  - {p} = {v['value']:.4g} ± {v['std']:.2g} {rep['units'][p]}")
+            else:
+                for j, vv in v.items():
+                    L.append(f"  - {p}[{j}] = {vv['value']:.4g} ± {vv['std']:.2g} {rep['units'][p]}")
+    L += ["", "## Hypotheses (ranked by held-out output-error score; screen = equation-error score)", "",
+          "| effect | joints | held-out score | screen score |", "|---|---|---|---|"]
+    for h in rep["hypotheses"]:
+        sc = "-" if h["score"] is None else f"{h['score']:.3f}"
+        L.append(f"| {h['effect']}{' (in nominal)' if h['in_nominal'] else ''} | {', '.join(h['joints'])} | {sc} | {h['screen_score']:.3f} |")
+    if rep["confounds"]:
+        L += ["", "## Confounded pairs", ""]
+        L += [f"- {c['effects'][0]} vs {c['effects'][1]} (scores {c['scores']}): {c['advice']}" for c in rep["confounds"]]
+    L += ["", "## Held-out RMSE [rad] per joint", "", "| joint | nominal | fitted |", "|---|---|---|"]
+    for j in rep["rmse"]["nominal"]["heldout"]:
+        L.append(f"| {j} | {rep['rmse']['nominal']['heldout'][j]:.5f} | {rep['rmse']['fitted']['heldout'][j]:.5f} |")
+    L += ["", "## Where the mismatch concentrates", "", "| joint | t_start | t_end | score |", "|---|---|---|---|"]
+    L += [f"| {m['joint']} | {m['t_start']:.2f} | {m['t_end']:.2f} | {m['score']:.2f} |" for m in rep["mismatch"]]
+    L += ["", "Plots: `overlay.png`, `residual_map.png`, `frf.png`.", ""]
+    return "\n".join(L)
+
+
+def _plots(diag: Diagnosis, loc: dict, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d, tr = diag.data, diag.traces
+    names = d.spec.joint_names
+    J = len(names)
+    st, n = tr["starts"], tr["n"]
+    idx = st[:, None] + 1 + np.arange(n)[None]
+    real = d.q[idx]
+    fig, axs = plt.subplots(J, 1, figsize=(10, 2 * J), sharex=True)
+    w = min(3, len(st))
+    tt = d.rec.t[idx[:w]].reshape(-1)
+    for j in range(J):
+        axs[j].plot(tt, real[:w, :, j].reshape(-1), "k.", ms=1, label="real")
+        axs[j].plot(tt, tr["nominal"][:w, :, j].reshape(-1), "r-", lw=0.8, label="nominal")
+        axs[j].plot(tt, tr["fitted"][:w, :, j].reshape(-1), "b-", lw=0.8, label="fitted")
+        axs[j].set_ylabel(names[j] + " [rad]")
+    axs[0].legend(loc="upper right")
+    axs[-1].set_xlabel("t [s] (held-out windows, re-initialised from measured state)")
+    fig.tight_layout()
+    fig.savefig(out / "overlay.png", dpi=80)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(10, 3))
+    s = loc["window_score"].T
+    im = ax.imshow(s, aspect="auto", cmap="magma", extent=[loc["window_t"][0], loc["window_t"][-1] + 1, J - 0.5, -0.5])
+    ax.set_yticks(range(J), names)
+    ax.set_xlabel("t [s]")
+    ax.set_title("torque residual per joint and 1 s window (relative to the joint's median)")
+    fig.colorbar(im)
+    fig.tight_layout()
+    fig.savefig(out / "residual_map.png", dpi=80)
+    plt.close(fig)
+    fs = 1.0 / d.dt
+    cmd = d.rec.q_cmd[idx]
+    fig, axs = plt.subplots(2, J, figsize=(3 * J, 5), sharex=True)
+    for j in range(J):
+        for sig, col, lab in ((real, "k", "real"), (tr["nominal"], "r", "nominal"), (tr["fitted"], "b", "fitted")):
+            u = cmd[:, :, j] - cmd[:, :, j].mean(axis=1, keepdims=True)
+            y = sig[:, :, j] - sig[:, :, j].mean(axis=1, keepdims=True)
+            f, puu = welch(u, fs=fs, nperseg=n, axis=1)
+            _, puy = csd(u, y, fs=fs, nperseg=n, axis=1)
+            H = puy.mean(axis=0) / (puu.mean(axis=0) + 1e-20)
+            m = (f > 0.2) & (f < 10)
+            axs[0, j].loglog(f[m], np.abs(H[m]), col, lw=0.8, label=lab)
+            axs[1, j].semilogx(f[m], np.degrees(np.angle(H[m])), col, lw=0.8)
+        axs[0, j].set_title(names[j])
+        axs[1, j].set_xlabel("f [Hz]")
+    axs[0, 0].set_ylabel("|q/q_cmd|")
+    axs[1, 0].set_ylabel("phase [deg]")
+    axs[0, 0].legend()
+    fig.tight_layout()
+    fig.savefig(out / "frf.png", dpi=80)
+    plt.close(fig)
+
+
+def write(diag: Diagnosis, out_dir: str | Path, real_path: str, nominal: str) -> dict:
+    out_dir = Path(out_dir)
+    rep, loc = build(diag, real_path, nominal)
+    tmp = Path(tempfile.mkdtemp(prefix=".sysid-", dir=out_dir.parent if out_dir.parent.exists() else None))
+    try:
+        (tmp / "report.json").write_text(json.dumps(rep, indent=1, default=_jsonable))
+        (tmp / "report.md").write_text(_markdown(rep))
+        _plots(diag, loc, tmp)
+        if out_dir.exists():
+            shutil.rmtree(out_dir)
+        shutil.move(str(tmp), str(out_dir))
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return rep
+
+
+def _jsonable(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o))
