@@ -58,6 +58,10 @@ class ReachEnv(LeggedEnv):
         self._sample_targets(env_ids)
 
     def _task_post_physics(self) -> None:
+        # a swing time already in the past (the runner randomizes episode_length_buf at start): re-command
+        missed = (self.has_target & (self.swing_step < self.episode_length_buf)).nonzero(as_tuple=False).flatten()
+        if len(missed) > 0:
+            self._sample_targets(missed)
         self.swing_event = self.has_target & (self.episode_length_buf == self.swing_step)
         self.swing_error = torch.norm(self.ee_pos_w - self.target_pos_w, dim=-1)
         done_ids = self.swing_event.nonzero(as_tuple=False).flatten()

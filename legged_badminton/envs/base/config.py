@@ -78,11 +78,11 @@ class TerrainCfg:
     """Flat terrain with small unevenness: a heightfield of smooth random bumps (paper: 0.06 m max difference)."""
 
     max_height_diff: float = 0.06
-    size: float = 40.0  # square side [m], centred at the origin; env origins are laid out inside it
+    size: float | None = None  # square side [m], centred at the origin; None: just large enough for the env grid
     resolution: float = 0.1  # grid spacing [m]
     bump_wavelength: float = 0.6  # smoothing length of the bumps [m]
     friction: float = 1.0
-    env_spacing: float = 3.0
+    env_spacing: float = 2.0  # worlds never interact; the spacing only spreads the robots over different bumps
     seed: int = 0
 
 
@@ -202,7 +202,7 @@ class TrainCfg:
     run_name: str = ""
     max_iterations: int = 3000
     num_steps_per_env: int = 24
-    save_interval: int = 100
+    save_interval: int = 50
     seed: int = 1
     resume: bool = False
     load_run: str = "-1"  # "-1": the newest run by modification time
@@ -210,7 +210,7 @@ class TrainCfg:
     actor_hidden_dims: tuple[int, ...] = (512, 256, 128)
     critic_hidden_dims: tuple[int, ...] = (512, 256, 128)
     activation: str = "elu"
-    init_std: float = 1.0
+    init_std: float = 0.5
     state_dependent_std: bool = True
     obs_normalization: bool = True
     entropy_coef_decay: float = 0.99993  # per iteration (paper)

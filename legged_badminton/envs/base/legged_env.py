@@ -31,9 +31,9 @@ from legged_badminton.utils.math import quat_rotate, quat_rotate_inv
 wp.config.quiet = True
 
 
-def make_terrain_heights(cfg, rng: np.random.Generator) -> np.ndarray:
+def make_terrain_heights(cfg, size: float, rng: np.random.Generator) -> np.ndarray:
     """Smooth random bumps with exactly ``max_height_diff`` between the lowest and the highest point."""
-    n = int(round(cfg.size / cfg.resolution)) + 1
+    n = int(round(size / cfg.resolution)) + 1
     h = rng.standard_normal((n, n))
     # separable Gaussian blur (wavelength in grid cells) gives bumps a foot can step on, not single-cell spikes
     sigma = max(cfg.bump_wavelength / cfg.resolution / 2.0, 0.5)
@@ -61,6 +61,7 @@ class LeggedEnv:
         self.torch_gen = torch.Generator(device=device)
         self.torch_gen.manual_seed(cfg.seed)
         self._np_rng = np.random.default_rng(cfg.seed)
+        self._streams = None
         self._build_model()
         self._build_buffers()
         self._build_managers()
@@ -126,22 +127,24 @@ class LeggedEnv:
         ij = np.stack(np.meshgrid(np.arange(side), np.arange(side), indexing="ij"), -1).reshape(-1, 2)[: self.num_envs]
         origins = np.zeros((self.num_envs, 3), dtype=np.float32)
         origins[:, :2] = (ij - (side - 1) / 2.0) * sp
-        half_size = cfg.terrain.size / 2
-        if np.abs(origins[:, :2]).max() > half_size - 2.0:
-            raise ConfigError(
-                f"terrain.size: {cfg.terrain.size} m is too small for {self.num_envs} envs at spacing {sp} m "
-                f"(need > {2 * (np.abs(origins[:, :2]).max() + 2.0):.1f} m)")
-        heights = make_terrain_heights(cfg.terrain, np.random.default_rng(cfg.terrain.seed))
+        need = 2 * (float(np.abs(origins[:, :2]).max()) + 3.0)  # 3 m margin around the outermost envs
+        size = need if cfg.terrain.size is None else cfg.terrain.size
+        if size < need:
+            raise ConfigError(f"terrain.size: {size} m is too small for {self.num_envs} envs at spacing {sp} m "
+                              f"(need >= {need:.1f} m, or leave it None for automatic)")
+        half_size = size / 2
+        heights = make_terrain_heights(cfg.terrain, size, np.random.default_rng(cfg.terrain.seed))
         self._terrain_np = heights
-        self._terrain_res = cfg.terrain.resolution
+        self._terrain_res = size / (heights.shape[0] - 1)
         self._terrain_half = half_size
         origins[:, 2] = self._terrain_height_np(origins[:, 0], origins[:, 1])
         self.env_origins_np = origins
 
         scene = newton.ModelBuilder()
         newton.solvers.SolverMuJoCo.register_custom_attributes(scene)
-        for i in range(self.num_envs):
-            scene.add_world(robot, xform=wp.transform(wp.vec3(*origins[i, :2], 0.0), wp.quat_identity()))
+        # one batched pass (much faster than add_world per env for thousands of envs)
+        scene.replicate(robot, self.num_envs,
+                        xforms=[wp.transform(wp.vec3(*origins[i, :2], 0.0), wp.quat_identity()) for i in range(self.num_envs)])
         mu_ground = cfg.terrain.friction
         if cfg.domain_rand.friction_range is not None:
             # MuJoCo takes the max of the two geoms' friction: keep the floor at the range's low end so the
@@ -288,15 +291,36 @@ class LeggedEnv:
 
     def _build_solver(self) -> None:
         s = self.cfg.sim
+        # Torch and Warp use different CUDA streams: order them explicitly around every batch of Warp work.
+        self._streams = None
+        if wp.get_device(self.device).is_cuda:
+            self._streams = (wp.stream_from_torch(torch.cuda.current_stream(self.device)), wp.get_stream(self.device))
         self.solver = newton.solvers.SolverMuJoCo(
             self.model, solver=s.solver, integrator=s.integrator, cone=s.cone, iterations=s.iterations,
             ls_iterations=s.ls_iterations, njmax=s.njmax, nconmax=s.nconmax, use_mujoco_contacts=True)
         self.graph = None
         if s.use_cuda_graph and wp.get_device(self.device).is_cuda:
-            self._simulate()  # warm-up: kernels load and lazy buffers allocate outside the capture
-            with wp.ScopedCapture(device=self.device) as capture:
-                self._simulate()
+            with self._warp_section():
+                self._simulate()  # warm-up: kernels load and lazy buffers allocate outside the capture
+                with wp.ScopedCapture(device=self.device) as capture:
+                    self._simulate()
             self.graph = capture.graph
+
+    def _warp_section(self):
+        """Context: Warp work ordered after pending torch work, and torch work after it."""
+        env = self
+
+        class _Section:
+            def __enter__(self):
+                if env._streams is not None:
+                    env._streams[1].wait_stream(env._streams[0])
+
+            def __exit__(self, *exc):
+                if env._streams is not None:
+                    env._streams[0].wait_stream(env._streams[1])
+                return False
+
+        return _Section()
 
     # ------------------------------------------------------------------------------------------------ physics
     def _simulate(self) -> None:
@@ -311,10 +335,11 @@ class LeggedEnv:
             self.state_0, self.state_1 = self.state_1, self.state_0
 
     def step_physics(self) -> None:
-        if self.graph is not None:
-            wp.capture_launch(self.graph)
-        else:
-            self._simulate()
+        with self._warp_section():
+            if self.graph is not None:
+                wp.capture_launch(self.graph)
+            else:
+                self._simulate()
 
     # ------------------------------------------------------------------------------------------------ VecEnv
     def get_observations(self) -> TensorDict:
@@ -452,8 +477,9 @@ class LeggedEnv:
         self.joint_qd_all[env_ids] = 0.0
         mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         mask[env_ids] = True
-        newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0,
-                       mask=wp.from_torch(mask, dtype=wp.bool))
+        with self._warp_section():
+            newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0,
+                           mask=wp.from_torch(mask, dtype=wp.bool))
         self.actions[env_ids] = 0.0
         self.last_actions[env_ids] = 0.0
         self.last_joint_vel[env_ids] = 0.0

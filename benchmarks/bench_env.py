@@ -1,0 +1,123 @@
+"""Env throughput of a task with random actions, next to the raw Newton physics rate of the same model.
+
+    python benchmarks/bench_env.py --task anymal_reach --num_envs 1024 4096 8192 [--steps 200] [--json OUT.json]
+
+For each size, in the same process:
+  env      : env.step(random actions) - physics (CUDA graph) + actuator kernel + observations, rewards, resets
+  physics  : the captured physics graph alone (decimation x [actuator kernel + SolverMuJoCo step])
+  solver   : SolverMuJoCo.step alone, ``decimation`` times (a separately captured graph, no actuator kernel)
+Rates are env-steps (control steps) per second, i.e. num_envs x steps / wall time, after warm-up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import torch  # noqa: E402
+import warp as wp  # noqa: E402
+
+
+def _sync(device):
+    if device.startswith("cuda"):
+        torch.cuda.synchronize()
+        wp.synchronize_device(device)
+
+
+def bench_one(spec, num_envs: int, steps: int, device: str) -> dict:
+    cfg = spec.env_cfg()
+    cfg.num_envs = num_envs
+    t0 = time.time()
+    env = spec.env_class(cfg, device=device)
+    build_s = time.time() - t0
+    gen = torch.Generator(device=device).manual_seed(0)
+
+    def actions():
+        return torch.randn(num_envs, env.num_actions, device=device, generator=gen) * 0.5
+
+    for _ in range(20):
+        env.step(actions())
+    _sync(device)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        env.step(actions())
+    _sync(device)
+    env_rate = num_envs * steps / (time.perf_counter() - t0)
+
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        env.step_physics()
+    _sync(device)
+    phys_rate = num_envs * steps / (time.perf_counter() - t0)
+
+    # solver alone, same model, same substeps
+    n = cfg.sim.decimation
+
+    def solver_only():
+        for _ in range(n):
+            env.solver.step(env.state_0, env.state_1, env.control, None, cfg.sim.dt)
+            env.state_0, env.state_1 = env.state_1, env.state_0
+        if n % 2 == 1:
+            env.state_1.assign(env.state_0)
+            env.state_0, env.state_1 = env.state_1, env.state_0
+
+    graph = None
+    if device.startswith("cuda"):
+        with env._warp_section():
+            with wp.ScopedCapture(device=device) as cap:
+                solver_only()
+        graph = cap.graph
+    _sync(device)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        if graph is not None:
+            wp.capture_launch(graph)
+        else:
+            solver_only()
+    _sync(device)
+    solver_rate = num_envs * steps / (time.perf_counter() - t0)
+    mem = torch.cuda.max_memory_allocated() / 2**30 if device.startswith("cuda") else float("nan")
+    out = {"num_envs": num_envs, "env_steps_per_s": env_rate, "physics_steps_per_s": phys_rate,
+           "solver_steps_per_s": solver_rate, "env_over_physics": phys_rate / env_rate, "build_s": build_s,
+           "torch_peak_mem_gib": mem}
+    del env
+    return out
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", default="anymal_reach")
+    p.add_argument("--num_envs", type=int, nargs="+", default=[1024, 4096, 8192])
+    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--device", default="cuda:0" if torch.cuda.is_available() else "cpu")
+    p.add_argument("--json", help="write results here")
+    args = p.parse_args()
+    from legged_badminton.envs import get_task
+
+    spec = get_task(args.task)
+    card = torch.cuda.get_device_name(0) if args.device.startswith("cuda") else platform.processor() or "cpu"
+    rows = []
+    for n in args.num_envs:
+        r = bench_one(spec, n, args.steps, args.device)
+        rows.append(r)
+        print(json.dumps(r), flush=True)
+    date = datetime.date.today().isoformat()
+    print(f"\n{args.task} on {card} ({args.device}), {date}, {args.steps} timed steps, random actions\n")
+    print("| envs | env steps/s | physics graph steps/s | solver-only steps/s | physics/env | build s |")
+    print("|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        print(f"| {r['num_envs']} | {r['env_steps_per_s']:,.0f} | {r['physics_steps_per_s']:,.0f} | "
+              f"{r['solver_steps_per_s']:,.0f} | {r['env_over_physics']:.2f} | {r['build_s']:.1f} |")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"card": card, "date": date, "task": args.task, "rows": rows}, indent=2))
+
+
+if __name__ == "__main__":
+    main()
