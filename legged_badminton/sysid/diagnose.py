@@ -24,7 +24,7 @@ from legged_badminton.sysid.fit import Hypothesis, fit_lockstep
 from legged_badminton.sysid.recording import Recording
 from legged_badminton.sysid.sim import BatchedReplay, Nominal, RobotSpec, null_params, with_gains
 
-ACCEPT = 0.15  # held-out output-error score an effect must reach (1 - geo-mean of RMSE² ratios)
+ACCEPT = 0.3  # held-out output-error score an effect must reach (1 - geo-mean of RMSE² ratios)
 SCREEN_MIN = 0.03  # held-out share of torque residual an effect must explain to be tried
 JOINT_MIN = 0.05  # per-joint share for the joint to be part of a hypothesis
 FIT_WINDOW = 0.5  # [s] multiple-shooting window for fitting
