@@ -84,7 +84,9 @@ class ShuttleEKF:
     """Batched shuttle EKF. ``num_envs = 1`` and unbatched inputs give the single-instance deployment filter."""
 
     def __init__(self, num_envs: int = 1, config: EKFConfig | None = None, device: str | torch.device = "cpu",
-                 dtype: torch.dtype = torch.float32):
+                 dtype: torch.dtype = torch.float32, compile: bool = False):
+        """``compile=True`` wraps the step in ``torch.compile`` (fuses the ~500 small kernels of a step into a few;
+        use it on the GPU for training, together with CUDA-graph capture of the env step)."""
         self.config = config or EKFConfig()
         self.config.validate()
         if num_envs < 1:
@@ -104,6 +106,7 @@ class ShuttleEKF:
         self.num_gated = torch.zeros(n, dtype=torch.long, device=self.device)  # consecutive gated measurements
         self._eye6 = torch.eye(6, **kw)
         self._r = torch.eye(3, **kw) * self.config.measurement_noise_std ** 2
+        self._core_fn = torch.compile(self._core, dynamic=False) if compile else self._core
 
     # ------------------------------------------------------------------ accessors
     @property
@@ -183,17 +186,12 @@ class ShuttleEKF:
             strict: raise :class:`TimestampError` / :class:`PerceptionInputError` instead of masking invalid
                input (deployment; synchronises with the device). The state is not touched when it raises.
         """
-        cfg = self.config
         t = self._vec(t, None, "step(t)")
         z = self._vec(z, 3, "step(z)")
         finite_z = torch.isfinite(z).all(-1)
         detected = finite_z if detected is None else self._vec(detected, None, "step(detected)").bool()
-        status = self.status
-        active = status != EMPTY
-        bad_time = ~torch.isfinite(t) | ((status == TRACKING) & (t < self.t))
-        meas = detected & finite_z & ~bad_time & (t > self.t_meas)
-        invalid = detected & ~meas
         if strict:
+            bad_time, meas, invalid = self._input_masks(t, finite_z, detected, self.status, self.t, self.t_meas)
             if bool(bad_time.any()):
                 raise TimestampError(f"ShuttleEKF.step: time {t[bad_time][0].item()} is not finite or precedes the "
                                      f"filter time {self.t[bad_time][0].item()}")
@@ -203,14 +201,36 @@ class ShuttleEKF:
                 raise TimestampError(f"ShuttleEKF.step: measurement time {t[invalid][0].item()} does not increase "
                                      f"(last measurement at {self.t_meas[invalid][0].item()})")
 
+        out = self._core_fn(t, z, detected, *self._state())
+        for dst, src in zip(self._state(), out[:9]):  # commit in place (stable addresses for CUDA graphs)
+            dst.copy_(src)
+        return EKFStepInfo(*out[9:])
+
+    def _state(self) -> tuple[torch.Tensor, ...]:
+        return (self.x, self.P, self.t, self.t_meas, self.t_accept, self.status, self.pending_z, self.num_updates,
+                self.num_gated)
+
+    @staticmethod
+    def _input_masks(t, finite_z, detected, status, t_state, t_meas):
+        bad_time = ~torch.isfinite(t) | ((status == TRACKING) & (t < t_state))
+        meas = detected & finite_z & ~bad_time & (t > t_meas)
+        return bad_time, meas, detected & ~meas
+
+    def _core(self, t, z, detected, x0, P0, t_state, t_meas, t_accept, status, pending_z, num_updates, num_gated):
+        """The whole filter step as a pure tensor function (no host sync), so it can be compiled / graph-captured."""
+        cfg = self.config
+        finite_z = torch.isfinite(z).all(-1)
+        bad_time, meas, invalid = self._input_masks(t, finite_z, detected, status, t_state, t_meas)
+        active = status != EMPTY
+
         # 1. Drop stale tracks (no accepted measurement for longer than the reset threshold).
-        reset = active & ~bad_time & (t - self.t_accept > cfg.reset_time)
+        reset = active & ~bad_time & (t - t_accept > cfg.reset_time)
         status = torch.where(reset, torch.full_like(status, EMPTY), status)
         tracking = status == TRACKING
 
         # 2. Predict tracking envs to t (dt = 0 elsewhere, which is the identity).
-        dt = torch.where(tracking & ~bad_time, t - self.t, torch.zeros_like(t))
-        x_pred, P_pred = self._predict(self.x, self.P, dt)
+        dt = torch.where(tracking & ~bad_time, t - t_state, torch.zeros_like(t))
+        x_pred, P_pred = self._predict(x0, P0, dt)
 
         # 3. Measurement update with Mahalanobis gating (Joseph form keeps P symmetric positive definite).
         z_safe = torch.where(meas[:, None], z, x_pred[:, :3])
@@ -229,8 +249,8 @@ class ShuttleEKF:
 
         # 4. Two-point initialisation for PENDING envs with a new measurement.
         pend = (status == PENDING) & meas
-        dtp = torch.where(pend, t - self.t_meas, torch.ones_like(t)).clamp_min(1e-6)
-        v_fd = (z_safe - self.pending_z) / dtp[:, None]
+        dtp = torch.where(pend, t - t_meas, torch.ones_like(t)).clamp_min(1e-6)
+        v_fd = (z_safe - pending_z) / dtp[:, None]
         v0 = v_fd + 0.5 * dtp[:, None] * self.flight.acceleration(v_fd)  # average -> end-of-interval velocity
         plausible = torch.linalg.vector_norm(v0, dim=-1) <= cfg.max_init_speed
         start = pend & plausible
@@ -244,30 +264,30 @@ class ShuttleEKF:
 
         # 5. EMPTY envs with a measurement store it as the first point; so does a track whose gate rejected
         #    max_consecutive_gated measurements in a row (the track, not the measurements, is wrong).
-        lockout = gated & (self.num_gated + 1 >= cfg.max_consecutive_gated)
+        lockout = gated & (num_gated + 1 >= cfg.max_consecutive_gated)
         new_pending = ((status == EMPTY) & meas) | restart_pending | lockout
         reset = reset | lockout
 
-        # Commit (in place, for CUDA-graph capture).
         tracked = tracking & ~bad_time
-        x_new = torch.where(accept[:, None], x_upd, torch.where(tracked[:, None], x_pred, self.x))
+        x_new = torch.where(accept[:, None], x_upd, torch.where(tracked[:, None], x_pred, x0))
         x_new = torch.where(start[:, None], x_init, x_new)
-        P_new = torch.where(accept[:, None, None], P_upd, torch.where(tracked[:, None, None], P_pred, self.P))
+        P_new = torch.where(accept[:, None, None], P_upd, torch.where(tracked[:, None, None], P_pred, P0))
         P_new = torch.where(start[:, None, None], P_init, P_new)
         status = torch.where(start, torch.full_like(status, TRACKING), status)
         status = torch.where(new_pending, torch.full_like(status, PENDING), status)
-        self.x.copy_(x_new)
-        self.P.copy_(0.5 * (P_new + P_new.transpose(-1, -2)))
-        self.t.copy_(torch.where(tracked | start | new_pending, t, self.t))
-        self.status.copy_(status)
-        self.pending_z.copy_(torch.where(new_pending[:, None], z_safe, self.pending_z))
         used = accept | gated | start | new_pending
-        self.t_meas.copy_(torch.where(used, t, torch.where(reset, torch.full_like(t, -math.inf), self.t_meas)))
         got = accept | start | new_pending
-        self.t_accept.copy_(torch.where(got, t, self.t_accept))
-        self.num_gated.copy_(torch.where(gated & ~lockout, self.num_gated + 1, torch.zeros_like(self.num_gated)))
-        self.num_updates.copy_(torch.where(reset | new_pending, torch.zeros_like(self.num_updates),
-                                           self.num_updates + (accept | start).long()))
-        nan = torch.full_like(nis, float("nan"))
-        return EKFStepInfo(accepted=accept, gated=gated, started=start, pending=new_pending, reset=reset,
-                           invalid=invalid, bad_time=bad_time, nis=torch.where(upd, nis, nan))
+        new_state = (
+            x_new,
+            0.5 * (P_new + P_new.transpose(-1, -2)),
+            torch.where(tracked | start | new_pending, t, t_state),
+            torch.where(used, t, torch.where(reset, torch.full_like(t, -math.inf), t_meas)),
+            torch.where(got, t, t_accept),
+            status,
+            torch.where(new_pending[:, None], z_safe, pending_z),
+            torch.where(reset | new_pending, torch.zeros_like(num_updates), num_updates + (accept | start).long()),
+            torch.where(gated & ~lockout, num_gated + 1, torch.zeros_like(num_gated)),
+        )
+        info = (accept, gated, start, new_pending, reset, invalid, bad_time,
+                torch.where(upd, nis, torch.full_like(nis, float("nan"))))
+        return new_state + info

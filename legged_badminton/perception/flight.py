@@ -8,12 +8,17 @@ frame. The mass cancels, so the model has two parameters, ``L`` and ``g``. Termi
 One batched integrator (classical RK4) serves trajectory generation, EKF prediction and interception. ``L`` may
 be a scalar or a per-env tensor (randomised aerodynamic length); ``dt`` may be a scalar or a per-env tensor
 (variable time between detections).
+
+:meth:`ShuttleFlightModel.acceleration` and :meth:`ShuttleFlightModel.step` also accept numpy arrays (same code,
+elementwise arithmetic only): the deployment loop uses float64 numpy for its single-shuttle rollouts, where
+torch's per-op overhead on 3-element tensors would dominate.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from legged_badminton.perception.errors import PerceptionConfigError
@@ -22,8 +27,15 @@ DEFAULT_L = 4.1  # m, paper "Perception noise model" section
 DEFAULT_G = 9.81  # m/s^2
 
 
-def _as_col(x, like: torch.Tensor) -> torch.Tensor | float:
-    """A per-env scalar tensor (N,) becomes (N, 1) so it broadcasts against (N, 3); python floats pass through."""
+def _norm(v):
+    """|v| over the last axis, kept as a trailing axis; works for torch tensors and numpy arrays alike."""
+    return (v * v).sum(-1)[..., None] ** 0.5
+
+
+def _as_col(x, like):
+    """A per-env scalar (N,) becomes (N, 1) so it broadcasts against (N, 3); python floats pass through."""
+    if isinstance(x, np.ndarray):
+        return x[..., None] if x.ndim >= 1 and x.ndim == like.ndim - 1 else x
     if isinstance(x, torch.Tensor):
         x = x.to(device=like.device, dtype=like.dtype)
         return x.unsqueeze(-1) if x.dim() >= 1 and x.dim() == like.dim() - 1 else x
@@ -50,16 +62,12 @@ class ShuttleFlightModel:
     def terminal_speed(self) -> float:
         return (self.g * self.L) ** 0.5
 
-    def _gravity(self, v: torch.Tensor) -> torch.Tensor:
-        grav = torch.zeros(3, device=v.device, dtype=v.dtype)
-        grav[2] = -self.g
-        return grav
-
     def acceleration(self, v: torch.Tensor, L: torch.Tensor | float | None = None) -> torch.Tensor:
         """dv/dt for velocities (..., 3); ``L`` overrides the model's length (scalar or (...,) tensor)."""
         L = self.L if L is None else _as_col(L, v)
-        speed = torch.linalg.vector_norm(v, dim=-1, keepdim=True)
-        return self._gravity(v) - speed * v / L
+        acc = _norm(v) * v / (-L)
+        acc[..., 2] -= self.g  # in place: no constant tensor is built per call (cheap, CUDA-graph safe)
+        return acc
 
     def drag_jacobian(self, v: torch.Tensor, L: torch.Tensor | float | None = None) -> torch.Tensor:
         """d(acceleration)/dv, shape (..., 3, 3): -(|v| I + v v^T / |v|) / L."""

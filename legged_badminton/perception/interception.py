@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from legged_badminton.perception.errors import PerceptionConfigError
@@ -28,52 +29,59 @@ class Crossings:
     found: torch.Tensor
 
 
-def predict_crossings(p: torch.Tensor, v: torch.Tensor, heights: torch.Tensor | float, flight: ShuttleFlightModel,
-                      dt: float = 0.01, horizon: float = 3.0, L=None, early_exit: bool = True) -> Crossings:
+def predict_crossings(p, v, heights, flight: ShuttleFlightModel, dt: float = 0.01, horizon: float = 3.0, L=None,
+                      early_exit: bool = True) -> Crossings:
     """First descending crossings of ``heights`` (N, H) (or (H,) / scalar, shared) by the trajectories from (p, v).
 
+    Works on torch tensors (any device, batched training use) and on numpy arrays (single-shuttle deployment,
+    where numpy's per-op cost is ~10x lower than torch's on 3-vectors); the code is the same.
     The bracketing RK4 step is found on a ``dt`` grid, then the crossing time is refined by Newton iterations on
     z(t) with exact (RK4) partial steps, so the result does not depend on ``dt`` beyond ~1e-6 m.
     A state already below a height with v_z < 0 has no crossing of it (found = False).
-    ``early_exit`` checks every 25 steps whether all rows are done (one host sync per check).
+    ``early_exit`` checks every 10 steps whether all rows are done (one host sync per check on a GPU).
     """
     if dt <= 0 or horizon <= 0:
         raise PerceptionConfigError(f"predict_crossings: dt and horizon must be > 0, got {dt}, {horizon}")
-    squeeze = p.dim() == 1
+    xp = np if isinstance(p, np.ndarray) else torch
+    squeeze = p.ndim == 1
     if squeeze:
-        p, v = p.unsqueeze(0), v.unsqueeze(0)
+        p, v = p[None], v[None]
     n = p.shape[0]
-    h = torch.as_tensor(heights, device=p.device, dtype=p.dtype)
-    h = h.reshape(1, -1).expand(n, -1) if h.dim() <= 1 else h
+    if xp is np:
+        h = np.asarray(heights, dtype=p.dtype)
+    else:
+        h = torch.as_tensor(heights, device=p.device, dtype=p.dtype)
+    h = h.reshape(1, -1) if h.ndim <= 1 else h
+    h = h + 0 * p[:, :1]  # broadcast to (N, H)
     n_h = h.shape[1]
-    found = torch.zeros(n, n_h, dtype=torch.bool, device=p.device)
-    k_cross = torch.zeros(n, n_h, dtype=p.dtype, device=p.device)
-    p_at = p.unsqueeze(1).expand(n, n_h, 3).clone()  # state at the start of the bracketing step
-    v_at = v.unsqueeze(1).expand(n, n_h, 3).clone()
+    found = h < -1e30  # all False, right type/device
+    k_cross = 0 * h
+    p_at = p[:, None, :] + 0 * h[..., None]  # state at the start of the bracketing step, (N, H, 3)
+    v_at = v[:, None, :] + 0 * h[..., None]
     n_steps = int(round(horizon / dt))
     cur_p, cur_v = p, v
     for k in range(n_steps):  # loop over time; all rows and heights are handled together
         nxt_p, nxt_v = flight.step(cur_p, cur_v, dt, L)
         z0, z1 = cur_p[:, 2:3], nxt_p[:, 2:3]
         hit = (z0 >= h) & (z1 < h) & ~found
-        k_cross = torch.where(hit, torch.full_like(k_cross, k), k_cross)
-        p_at = torch.where(hit[..., None], cur_p.unsqueeze(1), p_at)
-        v_at = torch.where(hit[..., None], cur_v.unsqueeze(1), v_at)
+        k_cross = xp.where(hit, k_cross * 0 + k, k_cross)
+        p_at = xp.where(hit[..., None], cur_p[:, None, :], p_at)
+        v_at = xp.where(hit[..., None], cur_v[:, None, :], v_at)
         found = found | hit
         cur_p, cur_v = nxt_p, nxt_v
-        if early_exit and k % 25 == 24 and bool(found.all()):
+        if early_exit and k % 10 == 9 and bool(found.all()):
             break
     # Newton refinement of the fractional time inside the bracketing step.
     flat_p, flat_v = p_at.reshape(-1, 3), v_at.reshape(-1, 3)
     hf = h.reshape(-1)
     L_flat = L.repeat_interleave(n_h) if isinstance(L, torch.Tensor) and L.dim() == 1 else L
-    s = torch.full_like(hf, 0.5 * dt)
+    s = 0 * hf + 0.5 * dt
     for _ in range(4):
         q, w = flight.step(flat_p, flat_v, s, L_flat)
-        s = (s - (q[:, 2] - hf) / w[:, 2].clamp_max(-1e-6)).clamp(0, dt)
+        s = (s - (q[:, 2] - hf) / xp.minimum(w[:, 2], 0 * w[:, 2] - 1e-6)).clip(0, dt)
     q, w = flight.step(flat_p, flat_v, s, L_flat)
-    time = k_cross * dt + s.view(n, n_h)
-    out = Crossings(point=q.view(n, n_h, 3), velocity=w.view(n, n_h, 3), time=time, found=found)
+    time = k_cross * dt + s.reshape(n, n_h)
+    out = Crossings(point=q.reshape(n, n_h, 3), velocity=w.reshape(n, n_h, 3), time=time, found=found)
     if squeeze:
         out = Crossings(out.point[0], out.velocity[0], out.time[0], out.found[0])
     return out
@@ -92,10 +100,13 @@ def predict_interception(p: torch.Tensor, v: torch.Tensor, height, flight: Shutt
     """Interception point/time where the trajectory from (p, v) (N, 3) first descends through ``height``
     (scalar or (N,), map-frame z, e.g. base height + 0.9..1.4 m)."""
     flight = flight or ShuttleFlightModel()
-    hh = torch.as_tensor(height, device=p.device, dtype=p.dtype)
-    hh = hh.reshape(-1, 1) if hh.dim() == 1 else hh
+    if isinstance(p, np.ndarray):
+        hh = np.asarray(height, dtype=p.dtype)
+    else:
+        hh = torch.as_tensor(height, device=p.device, dtype=p.dtype)
+    hh = hh.reshape(-1, 1) if hh.ndim == 1 else hh
     c = predict_crossings(p, v, hh, flight, dt, horizon, L)
-    if p.dim() == 1:
+    if p.ndim == 1:
         return Interception(c.point[0], c.velocity[0], c.time[0], c.found[0])
     return Interception(c.point[:, 0], c.velocity[:, 0], c.time[:, 0], c.found[:, 0])
 

@@ -47,7 +47,7 @@ class PipelineConfig:
     hold_time: float = 2.0  # s the last command is kept after the last detection
     min_updates: int = 3  # EKF updates before a prediction is trusted
     horizon: float = 3.0  # s of rollout for the crossings
-    rollout_dt: float = 0.01
+    rollout_dt: float = 0.03  # s; RK4 grid of the crossing search (Newton-refined, accuracy ~1e-6 m)
     max_latency: float = 0.5  # s; an older frame is stale and skipped
 
     def validate(self) -> None:
@@ -150,8 +150,9 @@ class ShuttlePerceptionPipeline:
 
         x, _, ok = self.ekf.peek(now_rel)  # latency compensation: predict to 'now'
         cfg = self.config
-        heights = torch.tensor([cfg.net_height, cfg.ground_height, cfg.swing_height], dtype=torch.float64)
-        c = predict_crossings(x[0, :3], x[0, 3:], heights, self.ekf.flight, cfg.rollout_dt, cfg.horizon)
+        heights = np.array([cfg.net_height, cfg.ground_height, cfg.swing_height])
+        xs = x[0].numpy()  # single shuttle: numpy float64 through the same flight model (lower per-op overhead)
+        c = predict_crossings(xs[:3], xs[3:], heights, self.ekf.flight, cfg.rollout_dt, cfg.horizon)
         x0, x1, y0, y1 = cfg.service_area
         inside = ((c.point[:, 0] >= x0) & (c.point[:, 0] <= x1) & (c.point[:, 1] >= y0) & (c.point[:, 1] <= y1))
         if not bool(ok[0]) or not bool(c.found[2]):
@@ -162,7 +163,7 @@ class ShuttlePerceptionPipeline:
             return PipelineResult(None, "trajectory does not cross the service area at net and ground height",
                                   z, used)
         t_swing = t_now + float(c.time[2])
-        cmd = InterceptionCommand(c.point[2].numpy().copy(), c.velocity[2].numpy().copy(), t_swing,
+        cmd = InterceptionCommand(c.point[2].copy(), c.velocity[2].copy(), t_swing,
                                   float(c.time[2]), False)
         self._last_cmd = cmd
         return PipelineResult(cmd, "ok", z, used)
