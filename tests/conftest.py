@@ -1,0 +1,27 @@
+"""Shared fixtures. Newton runs on the CPU through Warp's CPU backend; envs are small (1-4 worlds)."""
+
+import os
+
+import pytest
+
+os.environ.setdefault("WARP_QUIET", "1")
+
+
+def small_reach_cfg(num_envs=2, **task):
+    """anymal_reach config shrunk for tests: few envs, flat-ish floor, no pushes."""
+    from legged_badminton.envs import get_task
+
+    cfg = get_task("anymal_reach").env_cfg()
+    cfg.num_envs = num_envs
+    cfg.domain_rand.push_interval_s = None
+    cfg.task.update(task)
+    return cfg
+
+
+@pytest.fixture(scope="module")
+def reach_env():
+    from legged_badminton.envs import get_task
+
+    env = get_task("anymal_reach").env_class(small_reach_cfg(num_envs=3), device="cpu")
+    yield env
+    env.close()

@@ -1,0 +1,94 @@
+"""Config validation, the task registry, CLI precedence and checkpoint discovery."""
+
+import os
+import time
+
+import pytest
+
+from legged_badminton.envs import get_task, register, registered_tasks
+from legged_badminton.envs.base.config import EnvCfg, ObsGroupCfg, ObsTermCfg, RewardTermCfg, SimCfg
+from legged_badminton.errors import ConfigError, RegistryError
+from legged_badminton.utils.cli import build_cfgs, find_checkpoint, make_parser
+
+from conftest import small_reach_cfg
+
+POLICY = {"policy": ObsGroupCfg(terms={"x": ObsTermCfg(lambda env: env.joint_pos)})}
+
+
+def test_invalid_sim_values_fail_at_construction():
+    with pytest.raises(ConfigError, match=r"env.sim.dt: expected > 0 s, got 0"):
+        EnvCfg(sim=SimCfg(dt=0.0), observations=POLICY)
+    with pytest.raises(ConfigError, match=r"env.sim.decimation: expected an integer >= 1, got 0"):
+        EnvCfg(sim=SimCfg(decimation=0), observations=POLICY)
+
+
+def test_reward_term_without_function():
+    with pytest.raises(ConfigError, match=r"env.rewards.oops.func: expected a function, got None"):
+        EnvCfg(observations=POLICY, rewards={"oops": RewardTermCfg(weight=1.0)})
+
+
+def test_unknown_observation_group_and_missing_policy():
+    with pytest.raises(ConfigError, match="group 'teacher'"):
+        EnvCfg(observations={**POLICY, "teacher": ObsGroupCfg()})
+    with pytest.raises(ConfigError, match="a 'policy' group is required"):
+        EnvCfg(observations={})
+
+
+def test_gains_naming_unknown_joints_fail_when_the_env_is_built():
+    cfg = small_reach_cfg(num_envs=1)
+    cfg.robot.actuators["arm"].stiffness = {"SH_.*": 200.0, "ELBOW": 50.0}
+    with pytest.raises(ConfigError, match=r"actuators.arm.stiffness: pattern 'ELBOW' names no joint"):
+        get_task("anymal_reach").env_class(cfg, device="cpu")
+
+
+def test_registry():
+    assert "anymal_reach" in registered_tasks()
+    with pytest.raises(RegistryError, match=r"unknown task 'nope'; registered tasks: .*anymal_reach"):
+        get_task("nope")
+    with pytest.raises(RegistryError, match="already registered"):
+        register("anymal_reach", object, lambda: None, lambda: None)
+    # each get returns fresh configs: mutating one never leaks into the next
+    spec = get_task("anymal_reach")
+    a = spec.env_cfg()
+    a.num_envs = 7
+    a.rewards["torques"].weight = 123.0
+    b = spec.env_cfg()
+    assert b.num_envs == 4096 and b.rewards["torques"].weight != 123.0
+
+
+def test_cli_overrides_are_applied_last():
+    args = make_parser("t").parse_args(["--task", "anymal_reach", "--device", "cpu", "--num_envs", "5", "--seed", "9",
+                                        "--max_iterations", "2", "--experiment_name", "x", "--run_name", "r"])
+    spec, env_cfg, train_cfg, device = build_cfgs(args)
+    assert device == "cpu"
+    assert env_cfg.num_envs == 5 and env_cfg.seed == 9 and train_cfg.seed == 9
+    assert train_cfg.max_iterations == 2 and train_cfg.experiment_name == "x" and train_cfg.run_name == "r"
+    # without overrides the device-sized defaults apply (CPU: a few envs and iterations)
+    args = make_parser("t").parse_args(["--task", "anymal_reach", "--device", "cpu"])
+    _, env_cfg, train_cfg, _ = build_cfgs(args)
+    assert env_cfg.num_envs == 8 and train_cfg.max_iterations == 3
+
+
+def test_bad_device_is_a_config_error():
+    args = make_parser("t").parse_args(["--task", "anymal_reach", "--device", "tpu"])
+    with pytest.raises(ConfigError, match="--device"):
+        build_cfgs(args)
+
+
+def test_resume_picks_newest_run_by_time_not_name(tmp_path):
+    root = tmp_path / "exp"
+    for name, ckpts in (("zzz_old", [0, 50]), ("aaa_new", [0, 100, 20])):
+        d = root / name
+        d.mkdir(parents=True)
+        for c in ckpts:
+            (d / f"model_{c}.pt").write_bytes(b"x")
+    old = time.time() - 1000
+    os.utime(root / "zzz_old", (old, old))
+    assert find_checkpoint(str(tmp_path), "exp").name == "model_100.pt"
+    assert find_checkpoint(str(tmp_path), "exp").parent.name == "aaa_new"
+    assert find_checkpoint(str(tmp_path), "exp", "zzz_old").name == "model_50.pt"
+    assert find_checkpoint(str(tmp_path), "exp", "zzz_old", 0).name == "model_0.pt"
+    with pytest.raises(ConfigError, match="model_7.pt not in"):
+        find_checkpoint(str(tmp_path), "exp", "zzz_old", 7)
+    with pytest.raises(ConfigError, match="run 'nope' not found"):
+        find_checkpoint(str(tmp_path), "exp", "nope")

@@ -1,0 +1,124 @@
+"""Env mechanics on the CPU: shapes, determinism, observation groups and noise, rewards, resets, terminations."""
+
+import pytest
+import torch
+
+from legged_badminton.envs import get_task
+from legged_badminton.envs.base.config import NoiseCfg
+
+from conftest import small_reach_cfg
+
+
+def test_vecenv_contract_and_shapes(reach_env):
+    env = reach_env
+    obs = env.get_observations()
+    assert set(obs.keys()) == {"policy", "critic"}
+    assert env.num_actions == 18
+    n = env.num_envs
+    obs, rew, done, extras = env.step(torch.zeros(n, env.num_actions))
+    # policy: lin vel 3, ang vel 3, gravity 3, target 3, time 1, q 18, qd 18, last action 18
+    assert obs["policy"].shape == (n, 67)
+    assert obs["critic"].shape == (n, 3 + 3 + 1 + 3 + 2 + 1)  # critic-only terms only
+    assert rew.shape == (n,) and done.shape == (n,) and done.dtype == torch.bool
+    assert extras["time_outs"].shape == (n,)
+    assert env.max_episode_length == round(env.cfg.episode_length_s / env.dt)
+    assert env.dt == pytest.approx(0.01)  # paper's control dt
+    assert torch.isfinite(obs["policy"]).all() and torch.isfinite(rew).all()
+    assert env.arm_current.shape == (n,) and torch.isfinite(env.arm_current).all()
+
+
+def test_determinism_under_seed():
+    def rollout(seed):
+        cfg = small_reach_cfg(num_envs=2)
+        cfg.seed = seed
+        env = get_task("anymal_reach").env_class(cfg, device="cpu")
+        g = torch.Generator().manual_seed(0)
+        out = []
+        for _ in range(5):
+            obs, rew, _, _ = env.step(torch.randn(2, env.num_actions, generator=g) * 0.3)
+            out.append(torch.cat([obs["policy"].flatten(), rew]))
+        return torch.stack(out)
+
+    a, b, c = rollout(3), rollout(3), rollout(4)
+    assert torch.equal(a, b)
+    assert not torch.allclose(a, c)
+
+
+def test_policy_noise_per_term_and_not_in_critic(reach_env):
+    env = reach_env
+    env._compute_observations()
+    clean = env.obs_buf["critic"].clone()
+    env._compute_observations()
+    assert torch.equal(clean, env.obs_buf["critic"])  # critic group: no corruption
+    # policy noise is applied per term: the noiseless time_to_swing column (index 12) is reproducible
+    p1 = env.obs_buf["policy"].clone()
+    env._compute_observations()
+    p2 = env.obs_buf["policy"]
+    assert torch.equal(p1[:, 12], p2[:, 12])
+    assert not torch.equal(p1[:, :3], p2[:, :3])  # base_lin_vel has U(-0.1, 0.1) noise
+    assert (p1[:, :3] - p2[:, :3]).abs().max() <= 0.2 + 1e-6
+
+
+def test_swing_reward_fires_once_at_commanded_time():
+    cfg = small_reach_cfg(num_envs=2, standing_ratio=0.0, swing_time=(0.05, 0.05))
+    env = get_task("anymal_reach").env_class(cfg, device="cpu")
+    assert bool(env.has_target.all())
+    fired = []
+    for i in range(8):
+        _, _, _, extras = env.step(torch.zeros(2, env.num_actions))
+        fired.append(bool(env.swing_event.any()))
+        if "Task/reach_error" in extras.get("log", {}):
+            assert extras["log"]["Task/reach_error"].numel() == 2
+    # swing time 0.05 s = 5 control steps; the next target is commanded 5 steps later again
+    assert fired == [False, False, False, False, True, False, False, False]
+    # single-step reward: ee_pos_tracking contributes only on that step, weight x dt x 1/(1+e/sigma)
+    term = env.reward_terms["ee_pos_tracking"]
+    r = term.func(env, **term.params)
+    assert torch.all(r == 0)
+
+
+def test_episode_sums_and_timeouts():
+    cfg = small_reach_cfg(num_envs=2)
+    cfg.episode_length_s = 0.05  # 5 steps
+    env = get_task("anymal_reach").env_class(cfg, device="cpu")
+    for i in range(5):
+        _, _, done, extras = env.step(torch.zeros(2, env.num_actions))
+    assert bool(done.all()) and bool(extras["time_outs"].all())
+    assert "Episode_Reward/torques" in extras["episode"]
+    assert float(extras["episode"]["Episode_Reward/torques"]) < 0
+    assert int(env.episode_length_buf.max()) == 0  # reset happened
+    assert all(float(s.abs().sum()) == 0 for s in env.episode_sums.values())
+
+
+def test_reset_selected_envs_only(reach_env):
+    env = reach_env
+    for _ in range(3):
+        env.step(torch.ones(env.num_envs, env.num_actions) * 0.3)
+    before = env.joint_pos.clone()
+    env.reset_idx(torch.tensor([1]))
+    assert torch.equal(env.joint_pos[0], before[0]) and torch.equal(env.joint_pos[2], before[2])
+    dev = (env.joint_pos[1] - env.default_joint_pos).abs()
+    assert torch.all(dev <= torch.as_tensor(env.reset_noise_np, dtype=torch.float32) + 1e-5)
+    assert int(env.episode_length_buf[1]) == 0
+    assert float(env.joint_vel[1].abs().max()) == 0.0
+
+
+def test_illegal_contact_terminates():
+    cfg = small_reach_cfg(num_envs=1)
+    env = get_task("anymal_reach").env_class(cfg, device="cpu")
+    assert float(env.probe_contacts("termination")[0]) == 0
+    env.joint_q_all[0, 2] = env.env_origins[0, 2] + 0.05  # base box sinks into the floor
+    from legged_badminton.envs.base.legged_env import newton, wp
+
+    newton.eval_fk(env.model, env.state_0.joint_q, env.state_0.joint_qd, env.state_0)
+    env._refresh()
+    assert float(env.probe_contacts("termination")[0]) > 0
+    env._check_termination()
+    assert bool(env.terminated[0]) and not bool(env.time_out_buf[0])
+
+
+def test_noise_config_validation():
+    from legged_badminton.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="noise.scale"):
+        NoiseCfg(-1.0)
