@@ -1,0 +1,49 @@
+"""Timing of `diagnose` on a 60 s, 6-joint, 400 Hz recording (target: <= 3 min on 2 CPU cores).
+
+Runs on CUDA when a GPU is present (Warp's default device), else on CPU:
+    python benchmarks/bench_sysid.py [--duration 60] [--effect coulomb_friction]
+Prints the device, wall time per stage and the verdict.
+"""
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import warp as wp
+
+from legged_badminton.sysid import conceal, diagnose, recording, report
+from legged_badminton.sysid.sim import nominal_model, robot_spec
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--effect", default="coulomb_friction")
+    a = ap.parse_args()
+    wp.init()
+    spec = robot_spec("dynaarm")
+    t0 = time.time()
+    rec_d, ans = conceal.make_case(spec, [a.effect] if a.effect != "none" else [], 7, a.duration)
+    t_truth = time.time() - t0
+    with tempfile.TemporaryDirectory() as tmp:
+        p = Path(tmp) / "real.npz"
+        np.savez(p, **rec_d)
+        rec = recording.load(p, spec.joint_names)
+        # warm-up: kernel compile / model build are one-off costs, reported separately
+        t0 = time.time()
+        diagnose.prepare(rec, spec, nominal_model(spec, "ideal")).replay(1)
+        t_warm = time.time() - t0
+        t0 = time.time()
+        diag = diagnose.diagnose(rec, spec, nominal_model(spec, "ideal"), log=lambda m: print("  ", m))
+        rep = report.write(diag, Path(tmp) / "report", str(p), "ideal")
+        t_diag = time.time() - t0
+    print(f"device={wp.get_device()} samples={len(rec.t)} joints={len(rec.joint_names)} rate={1 / rec.dt:.0f}Hz")
+    print(f"truth simulation {t_truth:.1f}s, warm-up {t_warm:.1f}s, diagnose+report {t_diag:.1f}s (target <= 180s)")
+    print(f"hidden: {[e['effect'] for e in ans['effects']]} -> {rep['verdict']}; held-out RMSE "
+          f"{rep['rmse']['nominal']['heldout']['overall']:.5f} -> {rep['rmse']['fitted']['heldout']['overall']:.5f}")
+
+
+if __name__ == "__main__":
+    main()
