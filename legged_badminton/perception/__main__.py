@@ -2,6 +2,7 @@
 
     python -m legged_badminton.perception make-calibration --out FILE.npz [--seed 0] [--duration 120]
     python -m legged_badminton.perception fit-noise --records FILE.npz --out COEFFS.json [--plot FIG.png]
+    python -m legged_badminton.perception plots --out-dir docs
 
 Errors are reported as one line on stderr with exit code 2; outputs are written atomically.
 """
@@ -76,8 +77,16 @@ def main(argv: list[str] | None = None) -> int:
     fit.add_argument("--records", required=True)
     fit.add_argument("--out", required=True)
     fit.add_argument("--plot", default=None)
+    pl = sub.add_parser("plots", help="write the docs figures (durations, linearisation, pipeline error)")
+    pl.add_argument("--out-dir", required=True)
     args = ap.parse_args(argv)
     try:
+        if args.cmd == "plots":
+            if not Path(args.out_dir).is_dir():
+                raise PerceptionInputError(f"--out-dir {args.out_dir}: not a directory")
+            from legged_badminton.perception.plots import make_all
+            make_all(Path(args.out_dir))
+            return 0
         return _make_calibration(args) if args.cmd == "make-calibration" else _fit_noise(args)
     except LeggedBadmintonError as e:
         print(f"error: {e}", file=sys.stderr)

@@ -95,30 +95,37 @@ class HSVShuttleDetector:
     def blobs(self, bgr: np.ndarray) -> np.ndarray:
         """Candidate blobs (K, 3) = (u, v, area), largest first, at most ``max_candidates``.
 
-        The centroid is refined to sub-pixel accuracy with a "redness" weight (R - max(G, B)) over the blob's
-        bounding box grown by 2 px, so partially covered edge pixels (below the HSV thresholds) count by coverage;
-        stereo depth at 6 m is ~7 px of disparity at 640 px width, so a tenth of a pixel matters.
+        Blobs are the external contours of the HSV mask (about 5x faster than connected-component labelling of
+        the full frame on one core); a blob's area is its mask pixel count inside its bounding box. The centroid is
+        refined to sub-pixel accuracy with a "redness" weight (R - max(G, B)) over the box grown by 2 px, so
+        partially covered edge pixels (below the HSV thresholds) count by coverage: at 6 m the stereo disparity is
+        only ~7 px at 640 px width, so a tenth of a pixel matters.
         """
-        n, _, stats, centroids = cv2.connectedComponentsWithStats(self.mask(bgr), connectivity=8)
-        if n <= 1:
+        th = self.thresholds
+        mask = self.mask(bgr)
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        if not contours:
             return np.zeros((0, 3))
-        area = stats[1:, cv2.CC_STAT_AREA]
-        keep = np.nonzero((area >= self.thresholds.min_area) & (area <= self.thresholds.max_area))[0]
-        keep = keep[np.argsort(-area[keep])][: self.thresholds.max_candidates]
-        out = np.zeros((len(keep), 3))
+        rects = np.array([cv2.boundingRect(c) for c in contours]).reshape(-1, 4)
+        order = np.argsort(-(rects[:, 2] * rects[:, 3]))[: 2 * th.max_candidates]
         h, w = bgr.shape[:2]
-        for row, i in enumerate(keep):  # at most max_candidates blobs, on tiny ROIs
-            x, y, bw, bh = stats[1 + i, :4]
+        out = []
+        for i in order:  # a handful of candidates, each on a tiny ROI
+            x, y, bw, bh = rects[i]
+            area = cv2.countNonZero(mask[y:y + bh, x:x + bw])
+            if not th.min_area <= area <= th.max_area:
+                continue
             x0, y0, x1, y1 = max(x - 2, 0), max(y - 2, 0), min(x + bw + 2, w), min(y + bh + 2, h)
             roi = bgr[y0:y1, x0:x1].astype(np.int16)
             wt = np.clip(roi[..., 2] - np.maximum(roi[..., 0], roi[..., 1]) - 30, 0, None).astype(np.float64)
             s = wt.sum()
-            if s > 0:
-                ys, xs = np.mgrid[y0:y1, x0:x1]
-                out[row] = ((wt * xs).sum() / s, (wt * ys).sum() / s, area[i])
-            else:
-                out[row] = (*centroids[1 + i], area[i])
-        return out
+            if s <= 0:
+                continue
+            out.append(((wt.sum(0) * np.arange(x0, x1)).sum() / s, (wt.sum(1) * np.arange(y0, y1)).sum() / s, area))
+        if not out:
+            return np.zeros((0, 3))
+        out = np.array(out)
+        return out[np.argsort(-out[:, 2])][: th.max_candidates]
 
 
 @dataclass
