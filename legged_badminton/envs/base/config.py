@@ -156,8 +156,9 @@ class EnvCfg:
             if not math.isfinite(term.weight):
                 raise ConfigError(f"env.rewards.{tname}.weight: expected a finite number, got {term.weight}")
         for cname, term in self.constraints.items():
-            if not callable(getattr(term, "func", None)):
-                raise ConfigError(f"env.constraints.{cname}.func: expected a function, got {getattr(term, 'func', None)!r}")
+            f = getattr(term, "func", None)
+            if not (callable(f) or isinstance(f, str)):
+                raise ConfigError(f"env.constraints.{cname}.func: expected a function or 'module:function', got {f!r}")
 
 
 def anymal_dynaarm_robot() -> RobotCfg:

@@ -286,8 +286,8 @@ class LeggedEnv:
         if self.cfg.constraints:
             from legged_badminton.algorithms.constraints import ConstraintManager
 
-            self.constraint_manager = ConstraintManager(self.cfg.constraints, self)
-            self.costs = torch.zeros(self.num_envs, len(self.cfg.constraints), device=self.device)
+            self.constraint_manager = ConstraintManager(self.cfg.constraints, self.num_envs, self.device)
+            self.costs = torch.zeros(self.num_envs, self.constraint_manager.num_constraints, device=self.device)
 
     def _build_solver(self) -> None:
         s = self.cfg.sim
@@ -358,11 +358,11 @@ class LeggedEnv:
         self._task_post_physics()
         self._check_termination()
         self._compute_rewards()
-        if self.constraint_manager is not None:
-            self.costs = self.constraint_manager.compute()
         self.extras = {"time_outs": self.time_out_buf.clone(), "log": self._task_log()}
         if self.constraint_manager is not None:
+            self.costs = self.constraint_manager.compute(self)
             self.extras["costs"] = self.costs
+            self.extras["log"].update(self.constraint_manager.log_dict())
         env_ids = self.reset_buf.nonzero(as_tuple=False).flatten()
         if len(env_ids) > 0:
             self.extras["episode"] = self._episode_log(env_ids)
