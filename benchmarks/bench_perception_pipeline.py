@@ -45,7 +45,7 @@ def main():
         pc = cam.to_camera(P[0, k], cp, cq).numpy()
         frames.append(render_stereo_pair(rig, None if rng.random() < 0.1 else pc, bl, br, rng))
     pos, quat = cp.numpy(), cq.numpy()
-    times, det_times, reasons = [], [], {}
+    times, det_times, reasons, by_reason = [], [], {}, {}
     pipe = ShuttlePerceptionPipeline(rig)
     t_clock = 0.0
     for rep in range(flights + 1):  # first pass is warm-up
@@ -62,6 +62,7 @@ def main():
                 det_times.append((t2 - t1) * 1e3)
                 key = res.reason.split(":")[0]
                 reasons[key] = reasons.get(key, 0) + 1
+                by_reason.setdefault(key, []).append((t1 - t0) * 1e3)
         t_clock += 1.0
     q = np.percentile(times, [50, 95, 99])
     print(f"machine: {platform.processor() or platform.machine()}, 1 thread (torch {torch.get_num_threads()}, "
@@ -69,7 +70,9 @@ def main():
     print(f"pipeline.process: mean {statistics.mean(times):.2f} ms, median {q[0]:.2f}, p95 {q[1]:.2f}, "
           f"p99 {q[2]:.2f}, max {max(times):.2f} ms  (target <= 5 ms)")
     print(f"  of which stereo detection: mean {statistics.mean(det_times):.2f} ms")
-    print(f"  outcomes: {reasons}")
+    for key, ts in by_reason.items():
+        print(f"  '{key}' frames ({len(ts)}): mean {statistics.mean(ts):.2f} ms, p95 {np.percentile(ts, 95):.2f} ms, "
+              f"max {max(ts):.2f} ms")
 
 
 if __name__ == "__main__":

@@ -104,6 +104,10 @@ class HSVShuttleDetector:
         th = self.thresholds
         mask = self.mask(bgr)
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        # Single-pixel specks (one contour point) are the bulk of the contours on a noisy cluttered frame; dropping
+        # them by length is much cheaper than measuring each (they are below min_area anyway unless min_area <= 1).
+        if th.min_area > 1:
+            contours = [c for c in contours if len(c) > 1]
         if not contours:
             return np.zeros((0, 3))
         rects = np.array([cv2.boundingRect(c) for c in contours]).reshape(-1, 4)

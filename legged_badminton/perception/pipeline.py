@@ -7,8 +7,9 @@
 2. HSV blob in both rectified images -> triangulated point in the left optical frame -> map frame with the
    camera pose *at the shutter time*;
 3. the shared :class:`ShuttleEKF` (N = 1, float64) fuses it at the shutter time;
-4. latency compensation: the state is predicted to ``t_now`` (60-160 ms later on the paper's robot) without
-   changing the filter;
+4. latency compensation: the filtered state at the shutter time is propagated forward by the flight model and the
+   swing time is expressed on the common clock, so the command is valid at ``t_now`` (60-160 ms later on the
+   paper's robot); ``time_to_go`` is counted from ``t_now``;
 5. the predicted path must cross the service-area rectangle at net height (1.55 m) and at ground level (fig. S1);
    the swing time is the descending crossing of the configurable swing height;
 6. if the shuttle is not currently giving a qualified prediction, the last command is held for up to 2 s after
@@ -47,7 +48,7 @@ class PipelineConfig:
     hold_time: float = 2.0  # s the last command is kept after the last detection
     min_updates: int = 3  # EKF updates before a prediction is trusted
     horizon: float = 3.0  # s of rollout for the crossings
-    rollout_dt: float = 0.03  # s; RK4 grid of the crossing search (Newton-refined, accuracy ~1e-6 m)
+    rollout_dt: float = 0.05  # s; RK4 grid of the crossing search (Newton-refined; < 1 mm even from launch speed)
     max_latency: float = 0.5  # s; an older frame is stale and skipped
 
     def validate(self) -> None:
@@ -128,7 +129,7 @@ class ShuttlePerceptionPipeline:
         self._last_t = t_shutter
         if self._t0 is None:
             self._t0 = t_shutter
-        t_rel, now_rel = t_shutter - self._t0, t_now - self._t0
+        t_rel = t_shutter - self._t0
 
         z = None
         if det.p_cam is not None:
@@ -148,22 +149,26 @@ class ShuttlePerceptionPipeline:
         if not (bool(self.ekf.tracking[0]) and int(self.ekf.num_updates[0]) >= self.config.min_updates):
             return PipelineResult(None, "tracking not converged yet", z, used)
 
-        x, _, ok = self.ekf.peek(now_rel)  # latency compensation: predict to 'now'
+        # Latency compensation: the filtered state is at the shutter time; the crossings are found by propagating
+        # it forward, and their absolute times are compared with 'now'. This equals predicting to t_now first and
+        # rolling out from there (same flow of the same ODE), but also keeps crossings that happened during the
+        # latency (needed for the net-height test) and saves one prediction.
         cfg = self.config
         heights = np.array([cfg.net_height, cfg.ground_height, cfg.swing_height])
-        xs = x[0].numpy()  # single shuttle: numpy float64 through the same flight model (lower per-op overhead)
+        xs = self.ekf.x[0].numpy()  # single shuttle: numpy float64 through the same flight model (less overhead)
         c = predict_crossings(xs[:3], xs[3:], heights, self.ekf.flight, cfg.rollout_dt, cfg.horizon)
         x0, x1, y0, y1 = cfg.service_area
         inside = ((c.point[:, 0] >= x0) & (c.point[:, 0] <= x1) & (c.point[:, 1] >= y0) & (c.point[:, 1] <= y1))
-        if not bool(ok[0]) or not bool(c.found[2]):
+        if not bool(c.found[2]):
             self._last_cmd = None
             return PipelineResult(None, "no crossing of the swing height within the horizon", z, used)
         if not (bool(c.found[0] & inside[0]) and bool(c.found[1] & inside[1])):
             self._last_cmd = None  # a better estimate says this shuttle is not ours: drop any held command
             return PipelineResult(None, "trajectory does not cross the service area at net and ground height",
                                   z, used)
-        t_swing = t_now + float(c.time[2])
-        cmd = InterceptionCommand(c.point[2].copy(), c.velocity[2].copy(), t_swing,
-                                  float(c.time[2]), False)
+        t_swing = t_shutter + float(c.time[2])
+        if t_swing < t_now:
+            return PipelineResult(None, "swing time already passed", z, used)
+        cmd = InterceptionCommand(c.point[2].copy(), c.velocity[2].copy(), t_swing, t_swing - t_now, False)
         self._last_cmd = cmd
         return PipelineResult(cmd, "ok", z, used)
