@@ -86,3 +86,24 @@ def test_cli_fit_and_errors(tmp_path, capsys):
     assert err.count("\n") == 2 and "missing field(s)" in err and "Traceback" not in err
     assert not (tmp_path / "x.json").exists()  # nothing half-written
     assert cli(["make-calibration", "--out", str(tmp_path / "nodir" / "r.npz")]) == 2
+
+
+def test_geometry_helpers():
+    from legged_badminton.perception import PoseError
+    from legged_badminton.perception.geometry import check_pose, inv3x3, matrix_to_quat, quat_to_matrix
+    g = torch.Generator().manual_seed(0)
+    q = torch.randn(64, 4, generator=g, dtype=F64)
+    q = q / q.norm(dim=-1, keepdim=True)
+    q2 = matrix_to_quat(quat_to_matrix(q))
+    assert torch.minimum((q2 - q).abs().amax(-1), (q2 + q).abs().amax(-1)).max() < 1e-12  # q and -q: same rotation
+    r = quat_to_matrix(q)
+    assert torch.allclose(r @ r.transpose(-1, -2), torch.eye(3, dtype=F64).expand(64, 3, 3), atol=1e-12)
+    m = torch.randn(64, 3, 3, generator=g, dtype=F64)
+    inv, det = inv3x3(m)
+    assert torch.allclose(inv, torch.linalg.inv(m), atol=1e-8) and torch.allclose(det, torch.linalg.det(m))
+    check_pose(torch.zeros(3, dtype=F64), torch.tensor([0.0, 0, 0, 1], dtype=F64))
+    for bad_q in ([0.0, 0, 0, 0.9], [float("nan"), 0, 0, 1]):
+        with pytest.raises(PoseError):
+            check_pose(torch.zeros(3, dtype=F64), torch.tensor(bad_q, dtype=F64))
+    with pytest.raises(PoseError):
+        check_pose(torch.zeros(3, dtype=F64), torch.tensor([0.0, 0, 1], dtype=F64))

@@ -14,9 +14,9 @@ Track life cycle per env: EMPTY --measurement--> PENDING --second measurement wi
 of the model acceleration). A TRACKING or PENDING env with no accepted measurement for longer than
 ``reset_time`` falls back to EMPTY. Measurements whose squared Mahalanobis distance (NIS) exceeds the chi-square
 gate are rejected and leave the state untouched; ``max_consecutive_gated`` rejections in a row mean the track
-itself is wrong (e.g. a bad two-point start), and it restarts from the latest measurement. Invalid input (non-finite measurement or time, a time before the
-state's time, or a measurement not later than the previous one) is masked out and reported; it never changes the
-state.
+itself is wrong (e.g. a bad two-point start), and it restarts from the latest measurement. Invalid input
+(non-finite measurement or time, a time before the state's time, or a measurement not later than the previous
+one) is masked out and reported; it never changes the state.
 
 Parameter interpretation (the paper lists values, not their units): process noise std 2e-3 is the std of white
 noise added to every state component per nominal perception frame (1/60 s); its variance scales with dt, so
@@ -147,7 +147,8 @@ class ShuttleEKF:
         if v.dim() == (0 if width is None else 1) and (width is None or v.shape[0] == width):
             v = v.expand(shape)  # unbatched convenience (broadcast to all envs; N = 1 in deployment)
         if tuple(v.shape) != shape:
-            raise PerceptionInputError(f"ShuttleEKF.{name}: expected shape {shape} (or unbatched), got {tuple(v.shape)}")
+            raise PerceptionInputError(f"ShuttleEKF.{name}: expected shape {shape} (or unbatched), "
+                                       f"got {tuple(v.shape)}")
         return v
 
     def _process_noise(self, dt: torch.Tensor) -> torch.Tensor:

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from legged_badminton.perception.camera import CameraConfig, CameraModel
+from legged_badminton.perception.camera import CameraModel
 from legged_badminton.perception.errors import CalibrationFileError, PerceptionConfigError, PerceptionInputError
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
@@ -235,8 +235,8 @@ def generate_synthetic_calibration(seed: int = 0, duration: float = 120.0, rate_
 
     The camera orbits the shuttle at a slowly varying distance (1-9 m), aims at it, and adds smooth sinusoidal
     pan/tilt oscillations whose amplitude ramps up and down (0-0.9 rad) so line-of-sight rates of about 0-2.5 rad/s
-    are covered and the shuttle sometimes leaves the FOV. Detections and measurements are drawn from ``truth`` with the same
-    sampler as training (:meth:`PerceptionNoiseModel.sample`).
+    are covered and the shuttle sometimes leaves the FOV. Detections and measurements are drawn from ``truth``
+    with the same sampler as training (:meth:`PerceptionNoiseModel.sample`).
     """
     camera = camera or CameraModel()
     gen = torch.Generator().manual_seed(seed)
