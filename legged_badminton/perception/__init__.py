@@ -17,6 +17,7 @@ from legged_badminton.perception.noise_model import (NoiseModelCoefficients, Per
 from legged_badminton.perception.pipeline import (InterceptionCommand, PipelineConfig, PipelineResult,
                                                   ShuttlePerceptionPipeline)
 from legged_badminton.perception.trajectory_pool import ShuttleTrack, TrajectoryPool, TrajectoryPoolConfig
+from legged_badminton.perception.training import PerceptionStep, SimulatedPerception
 
 __all__ = [
     "CameraConfig", "CameraModel", "optical_mount_quat",
@@ -29,4 +30,5 @@ __all__ = [
     "NoiseModelCoefficients", "PerceptionNoiseModel", "fit_noise_model", "generate_synthetic_calibration",
     "InterceptionCommand", "PipelineConfig", "PipelineResult", "ShuttlePerceptionPipeline",
     "ShuttleTrack", "TrajectoryPool", "TrajectoryPoolConfig",
+    "PerceptionStep", "SimulatedPerception",
 ]
