@@ -15,8 +15,10 @@ from legged_badminton.sysid import recording, report
 from legged_badminton.sysid.sim import nominal_model, robot_spec
 
 
-def _param_errors(sel: list, truth: list, names) -> list[float]:
-    errs = []
+def _param_errors(sel: list, truth: list, names) -> tuple[list[float], list[bool]]:
+    """Relative errors of the selected effects' parameters that have a true counterpart (scales: relative to
+    the deviation from 1), and whether the truth lies inside the reported ±2σ."""
+    errs, cover = [], []
     tmap = {t["effect"]: t["params"] for t in truth}
     for s in sel:
         if s["effect"] not in tmap:
@@ -25,15 +27,16 @@ def _param_errors(sel: list, truth: list, names) -> list[float]:
             tv = np.asarray(tmap[s["effect"]][p], float)
             if "value" in v:
                 errs.append(abs(v["value"] - float(tv)) / max(abs(float(tv)), 1e-9))
+                cover.append(abs(v["value"] - float(tv)) <= 2 * v["std"])
             else:
                 for j, vv in v.items():
                     t = tv[names.index(j)]
                     null = 1.0 if p.endswith("_scale") else 0.0
                     if np.isfinite(t) and abs(t - null) > 1e-9:
-                        # scales: error relative to the deviation from 1; others relative to the value
                         ref = abs(t - null) if p.endswith("_scale") else abs(t)
                         errs.append(abs(vv["value"] - t) / ref)
-    return errs
+                        cover.append(abs(vv["value"] - t) <= 2 * vv["std"])
+    return errs, cover
 
 
 def run(case_dir: str | Path, nominal: str = "ideal", log=print) -> dict:
@@ -57,6 +60,7 @@ def run(case_dir: str | Path, nominal: str = "ideal", log=print) -> dict:
         st = np.array(diag.split["heldout_starts"])
         tp = {t["effect"]: {k: np.asarray(v, float) if np.ndim(v) else float(v) for k, v in t["params"].items()}
               for t in truth}
+        perr, cover = _param_errors(rep["selected"], truth, list(spec.joint_names))
         gap = None
         if truth:
             err_t = dg.window_errors(diag.data, dg.replay_windows(diag.data, [tp], st, diag.traces["n"]), st)[0]
@@ -64,7 +68,9 @@ def run(case_dir: str | Path, nominal: str = "ideal", log=print) -> dict:
             r_nom, r_fit = rep["rmse"]["nominal"]["heldout"]["overall"], rep["rmse"]["fitted"]["heldout"]["overall"]
             gap = (r_nom - r_fit) / (r_nom - r_truth) if r_nom - r_truth > 1e-12 else None
         row = {"case": c.stem, "truth": tnames, "selected": [s["effect"] for s in rep["selected"]], "top1": top,
-               "correct": (top in tnames) if truth else (top is None), "param_errors": _param_errors(rep["selected"], truth, list(spec.joint_names)),
+               "correct": (top in tnames) if truth else (top is None),
+               "all_found": sorted(tnames) == sorted(s["effect"] for s in rep["selected"]),
+               "param_errors": perr, "covered_2sigma": cover,
                "gap_closed": gap, "seconds": round(elapsed, 1)}
         rows.append(row)
         log(json.dumps(row))
@@ -76,6 +82,10 @@ def run(case_dir: str | Path, nominal: str = "ideal", log=print) -> dict:
                "top1_accuracy": float(np.mean([r["correct"] for r in eff])) if eff else None,
                "null_false_positive": float(np.mean([not r["correct"] for r in null])) if null else None,
                "median_param_error": float(np.median(perr)) if perr else None,
+               "ci_coverage_2sigma": float(np.mean([c for r in eff for c in r["covered_2sigma"]]))
+               if any(r["covered_2sigma"] for r in eff) else None,
+               "pair_cases_all_found": float(np.mean([r["all_found"] for r in eff if len(r["truth"]) == 2]))
+               if any(len(r["truth"]) == 2 for r in eff) else None,
                "median_gap_closed": float(np.median(gaps)) if gaps else None,
                "median_seconds": float(np.median([r["seconds"] for r in rows]))}
     (case_dir / "benchmark.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=1))

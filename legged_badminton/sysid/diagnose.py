@@ -1,14 +1,19 @@
-"""Diagnosis pipeline: screen (equation error) -> confirm (output-error CMA-ES fits) -> decide -> report data.
+"""Diagnosis pipeline: screen (equation error) -> confirm (output-error CMA-ES + Levenberg-Marquardt fits)
+-> decide (held-out evidence against the numerical floor) -> report data.
 
-1. Prepare: measured q, qd (logged or Savitzky-Golay), qdd; segments (logged experiments or 3 s blocks),
+1. Prepare: measured q (logged qd for initial states); segments (logged experiments or 3 s blocks),
    every third segment held out.
-2. Screen: the torque residual r = tau_drive_nominal - ID(q, qd, qdd) on the measured trajectory; each
-   effect's signature is fitted on training segments (linear least squares, or a 1-D profile for nonlinear
-   parameters) and scored by the share of held-out residual it explains, per joint.
-3. Confirm: the top screened effects are fitted by output error with CMA-ES over multiple-shooting windows
-   re-initialised from measured states (all hypotheses × population × windows as parallel worlds); the
-   held-out output error decides. A second effect is added only if it improves the held-out error again.
-4. Nothing is selected when no hypothesis improves the held-out output error beyond the acceptance margin.
+2. Screen: the torque residual r = tau_drive_nominal - ID(q, qd, qdd) on the measured trajectory, with qd,
+   qdd central differences of q, ZOH-consistent drive torques and one zero-phase low-pass on the residual
+   and on every regressor; each effect's signature is fitted on training segments (least squares or a 1-D
+   profile) and scored by the held-out residual power it explains relative to the joint's drive torque.
+3. Confirm: the top screened effects are fitted by output error (CMA-ES, then Levenberg-Marquardt, which
+   also gives a cluster-robust covariance) over multiple-shooting windows re-initialised from measured
+   states (all hypotheses × population × windows as parallel worlds).
+4. Decide: the nominal's numerical floor (its own time-step error, Richardson estimate) bounds what a
+   spurious term could explain; an effect is selected only when the 95 % lower confidence bound of its
+   paired held-out MSE reduction (t over held-out windows) exceeds that floor. A second effect must pass the
+   same test against the single fit. Otherwise: "no significant missing effect".
 """
 
 from __future__ import annotations
@@ -16,21 +21,23 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.signal import savgol_filter
+from scipy.signal import butter, filtfilt, savgol_filter
+from scipy.stats import t as student_t
 
 from legged_badminton.errors import InputError
 from legged_badminton.sysid import effects as fx
-from legged_badminton.sysid.fit import Hypothesis, fit_lockstep
+from legged_badminton.sysid.fit import Hypothesis, fit_lockstep, polish
 from legged_badminton.sysid.recording import Recording
-from legged_badminton.sysid.sim import BatchedReplay, Nominal, RobotSpec, null_params, with_gains
+from legged_badminton.sysid.sim import BatchedReplay, Nominal, RobotSpec, choose_substeps, null_params, with_gains
 
-ACCEPT = 0.3  # held-out output-error score an effect must reach (1 - geo-mean of RMSE² ratios)
-SCREEN_MIN = 0.03  # held-out share of torque residual an effect must explain to be tried
+SCREEN_MIN = 1e-3  # explained torque power (relative to the drive torque) an effect needs to be tried
 JOINT_MIN = 0.05  # per-joint share for the joint to be part of a hypothesis
+JOINT_POWER = 1e-3  # ... and explained power relative to the drive torque power (effect torque >~3 % of it)
 FIT_WINDOW = 0.5  # [s] multiple-shooting window for fitting
 EVAL_WINDOW = 1.0  # [s] window for held-out RMSE
 MAX_FIT_WINDOWS = 8
 TOP_K = 3
+SCREEN_CUTOFF = 10.0  # [Hz] zero-phase low-pass of the equation-error screen
 
 
 @dataclass
@@ -54,12 +61,14 @@ class Data:
     def dt(self):
         return self.rec.dt
 
-    def replay(self, n_worlds: int) -> BatchedReplay:
+    def replay(self, n_worlds: int, substep_factor: int = 1) -> BatchedReplay:
         # models are cached per size; building one costs seconds on CPU
-        if n_worlds not in self.replays:
+        key = (n_worlds, substep_factor)
+        if key not in self.replays:
             spec = with_gains(self.spec, self.kp, self.kd)
-            self.replays[n_worlds] = BatchedReplay(spec, self.nominal, n_worlds, self.dt)
-        return self.replays[n_worlds]
+            sub = choose_substeps(spec, self.dt) * substep_factor
+            self.replays[key] = BatchedReplay(spec, self.nominal, n_worlds, self.dt, substeps=sub)
+        return self.replays[key]
 
 
 def prepare(rec: Recording, spec: RobotSpec, nominal: Nominal) -> Data:
@@ -108,13 +117,15 @@ def inverse_dynamics(spec: RobotSpec, nominal: Nominal, q, qd, qdd, extra_mass: 
     return out + nominal.damping * qd + nominal.friction * np.tanh(qd / 0.01)
 
 
-def nominal_drive(data: Data, q_cmd: np.ndarray | None = None, **kw) -> np.ndarray:
+def nominal_drive(data: Data, q_cmd: np.ndarray | None = None, qd: np.ndarray | None = None,
+                  qd_cmd: np.ndarray | None = None, **kw) -> np.ndarray:
     """Nominal drive torque from the measured state (keyword overrides: ratio, limit, half_width)."""
     nom = data.nominal
     args = dict(ratio=nom.ratio, limit=nom.limit if np.all(np.isfinite(nom.limit)) else None,
                 sat=nom.sat, omega_lim=nom.omega_lim)
     args.update(kw)
-    return fx.drive_torque(data.q, data.qd, data.rec.q_cmd if q_cmd is None else q_cmd, data.qd_cmd, data.kp,
+    return fx.drive_torque(data.q, data.qd if qd is None else qd, data.rec.q_cmd if q_cmd is None else q_cmd,
+                           data.qd_cmd if qd_cmd is None else qd_cmd, data.kp,
                            data.kd, sh=data.sh, el=data.el, **args)
 
 
@@ -124,26 +135,55 @@ def _delayed(data: Data, a: np.ndarray, delay: float) -> np.ndarray:
     return a[idx]
 
 
+def _central(q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Central first and second differences of q (end samples copied from their neighbours)."""
+    qd = np.empty_like(q)
+    qdd = np.empty_like(q)
+    qd[1:-1] = (q[2:] - q[:-2]) / (2 * dt)
+    qdd[1:-1] = (q[2:] - 2 * q[1:-1] + q[:-2]) / dt**2
+    qd[0], qd[-1], qdd[0], qdd[-1] = qd[1], qd[-2], qdd[1], qdd[-2]
+    return qd, qdd
+
+
 def screen(data: Data) -> dict:
     """Per effect and joint: held-out share of the torque residual its signature explains, and the
-    training-segment parameter estimate (seed for the output-error fit)."""
+    training-segment parameter estimate (seed for the output-error fit).
+
+    Consistency of the equation error: velocity and acceleration are central differences of the logged
+    q (the second difference at sample k is the triangle-weighted mean of q'' over [t_k-1, t_k+1]); the
+    drive torque that matches it at a zero-order-hold command step is the mean of the torques just before
+    and after the step, so every drive term is evaluated with the command of sample k-1 and of sample k and
+    averaged. Then one zero-phase low-pass (Butterworth, forward-backward) is applied to the residual and to every
+    regressor column alike (no column is filtered twice, none differently)."""
     spec, nom = data.spec, data.nominal
     J = len(spec.joint_names)
-    tau0 = nominal_drive(data)
-    win = int(max(7, round(0.03 / data.dt)) // 2 * 2 + 1)
-    # the Savitzky-Golay smoother that produced qdd is applied to every torque column as well, so drive
-    # torque and inverse dynamics see the same (zero-phase) filtering
-    sm = lambda a: savgol_filter(a, win, 3, axis=0)  # noqa: E731
-    q_s, qd_s = sm(data.q), sm(data.qd)
-    idyn = inverse_dynamics(spec, nom, q_s, qd_s, data.qdd)
-    r = sm(tau0) - idyn
+    dt = data.dt
+    v, acc = _central(data.q, dt)
+    # zero-phase 4th-order Butterworth low-pass (forward-backward): the second difference of q carries
+    # blue encoder noise that a short smoother leaves in; the same filter goes on every column
+    bb, aa = butter(2, min(SCREEN_CUTOFF * 2 * dt, 0.9))
+    sm = lambda a: filtfilt(bb, aa, a, axis=0, padlen=min(3 * max(len(aa), len(bb)) * 10, len(a) - 1))  # noqa: E731
+    qc = data.rec.q_cmd
+    qc_prev = np.concatenate([qc[:1], qc[:-1]])
+    qdc = data.qd_cmd
+    qdc_prev = np.concatenate([qdc[:1], qdc[:-1]])
+
+    def drive(q_cmd=None, q_cmd_prev=None, **kw):
+        a = nominal_drive(data, q_cmd=qc if q_cmd is None else q_cmd, qd=v, **kw)
+        b = nominal_drive(data, q_cmd=qc_prev if q_cmd_prev is None else q_cmd_prev, qd=v, qd_cmd=qdc_prev, **kw)
+        return 0.5 * (a + b)
+
+    tau0 = drive()
+    idyn = inverse_dynamics(spec, nom, data.q, v, acc)
+    r = sm(tau0 - idyn)
     tr, ho = ~data.heldout, data.heldout
     sse0_tr = np.sum(r[tr] ** 2, axis=0) + 1e-12
     sse0_ho = np.sum(r[ho] ** 2, axis=0) + 1e-12
     out: dict[str, dict] = {}
 
     def linear(cols: list[np.ndarray]):
-        """Per-joint least squares of r_j on the given columns (each (T, J)); returns share, coef."""
+        """Per-joint least squares of r_j on the given columns (each (T, J), smoothed here)."""
+        cols = [sm(c) for c in cols]
         share, coef = np.zeros(J), np.zeros((J, len(cols)))
         for j in range(J):
             X = np.stack([c[:, j] for c in cols], axis=1)
@@ -154,7 +194,7 @@ def screen(data: Data) -> dict:
 
     def profile(pred_fn, grid, per_joint=True):
         """Grid search of a nonlinear parameter: predicted residual pred_fn(value) (T, J)."""
-        preds = [sm(pred_fn(v)) for v in grid]
+        preds = [sm(pred_fn(v_)) for v_ in grid]
         if per_joint:
             sse = np.array([np.sum((r[tr] - p[tr]) ** 2, axis=0) for p in preds])  # (G, J)
             best = np.argmin(sse, axis=0)
@@ -165,45 +205,49 @@ def screen(data: Data) -> dict:
         share = 1 - np.sum((r[ho] - preds[b][ho]) ** 2, axis=0) / sse0_ho
         return share, grid[b]
 
-    s, c = linear([sm(np.tanh(data.qd / 0.02))])
+    s, c = linear([np.tanh(v / 0.02)])
     out["coulomb_friction"] = {"share": s, "seed": {"friction": np.clip(c[:, 0], 0, None)}}
-    s, c = linear([qd_s])
+    s, c = linear([v])
     out["viscous_damping"] = {"share": s, "seed": {"damping": np.clip(c[:, 0], 0, None)}}
-    s, c = linear([sm(data.qdd)])
+    s, c = linear([acc])
     out["armature"] = {"share": s, "seed": {"armature": np.clip(c[:, 0], 0, None)}}
-    e = data.rec.q_cmd - data.q
-    ed = data.qd_cmd - data.qd
-    s, c = linear([sm(-data.kp * e), sm(-data.kd * ed)])
+    e = 0.5 * (qc + qc_prev) - data.q
+    ed = 0.5 * (qdc + qdc_prev) - v
+    s, c = linear([-data.kp * e, -data.kd * ed])
     out["gain_mismatch"] = {"share": s, "seed": {"kp_scale": np.clip(1 + c[:, 0], 0.3, 3), "kd_scale": np.clip(1 + c[:, 1], 0.3, 3)}}
     s, c = linear([-data.kp * np.ones_like(e)])
     out["encoder_offset"] = {"share": s, "seed": {"offset": np.clip(c[:, 0], -0.2, 0.2)}}
     dgrid = np.arange(1, 17) * 0.0025
-    s, v = profile(lambda d: tau0 - nominal_drive(data, q_cmd=_delayed(data, data.rec.q_cmd, d)), dgrid)
-    out["actuation_delay"] = {"share": s, "seed": {"delay": v}}
+    s, val = profile(lambda d: tau0 - drive(_delayed(data, qc, d), _delayed(data, qc_prev, d)), dgrid)
+    out["actuation_delay"] = {"share": s, "seed": {"delay": val}}
     wgrid = np.array([0.002, 0.005, 0.01, 0.015, 0.02, 0.03, 0.04, 0.06, 0.08])
-    s, v = profile(lambda w: tau0 - nominal_drive(data, half_width=w / 2), wgrid)
-    out["backlash"] = {"share": s, "seed": {"width": v}}
+    s, val = profile(lambda w: tau0 - drive(half_width=w / 2), wgrid)
+    out["backlash"] = {"share": s, "seed": {"width": val}}
     tmax = np.percentile(np.abs(tau0), 99.5, axis=0)
     fr = np.linspace(0.3, 1.0, 15)
-    s, v = profile(lambda f: tau0 - nominal_drive(data, limit=np.minimum(f * tmax, np.where(
+    s, val = profile(lambda f: tau0 - drive(limit=np.minimum(f * tmax, np.where(
         np.isfinite(nom.limit), nom.limit, np.inf))), fr)
-    out["torque_limit"] = {"share": s, "seed": {"limit": v * tmax}}
+    out["torque_limit"] = {"share": s, "seed": {"limit": val * tmax}}
     if data.sh >= 0:
         rgrid = np.linspace(-1.5, 1.5, 31) + nom.ratio
-        s, v = profile(lambda rr: tau0 - nominal_drive(data, ratio=rr), rgrid, per_joint=False)
+        s, val = profile(lambda rr: tau0 - drive(ratio=rr), rgrid, per_joint=False)
         mask = np.zeros(J, bool)
         mask[[data.sh, data.el]] = True
-        out["belt_coupling"] = {"share": np.where(mask, s, 0.0), "seed": {"ratio": float(v)}}
-    colm = inverse_dynamics(spec, nom, q_s, qd_s, data.qdd, extra_mass=1.0) - idyn
+        out["belt_coupling"] = {"share": np.where(mask, s, 0.0), "seed": {"ratio": float(val)}}
+    colm = sm(inverse_dynamics(spec, nom, data.q, v, acc, extra_mass=1.0) - idyn)
     a = np.sum(np.sum(colm[tr] * r[tr], axis=0) / sse0_tr) / max(np.sum(np.sum(colm[tr] ** 2, axis=0) / sse0_tr), 1e-12)
     share = 1 - np.sum((r[ho] - a * colm[ho]) ** 2, axis=0) / sse0_ho
     out["payload_mass"] = {"share": share, "seed": {"mass": float(np.clip(a, 0, 5))}}
+    # scale-aware score: held-out residual power explained, relative to the drive torque's power on that
+    # joint (a share of a residual that is itself tiny next to the torque the joint carries says little)
+    rel = sse0_ho / (np.sum(sm(tau0)[ho] ** 2, axis=0) + 1e-12)
     for name, o in out.items():
-        o["score"] = float(np.sum(np.clip(o["share"], 0, None)))
-        o["joints"] = [int(j) for j in np.flatnonzero(o["share"] > JOINT_MIN)]
+        o["explained"] = np.clip(o["share"], 0, None) * rel
+        o["score"] = float(np.sum(o["explained"]))
+        o["joints"] = [int(j) for j in np.flatnonzero((o["share"] > JOINT_MIN) & (o["explained"] > JOINT_POWER))]
         if not fx.LIB[name].per_joint:
             o["joints"] = []
-    return {"effects": out, "residual": r, "tau_pd": tau0}
+    return {"effects": out, "residual": r, "tau_pd": tau0, "rel_power": rel}
 
 
 # -- output error --------------------------------------------------------------------------------
@@ -225,20 +269,29 @@ def windows(data: Data, length: float, heldout: bool) -> np.ndarray:
     return np.array(starts, dtype=int)
 
 
-def replay_windows(data: Data, params_list: list[dict], starts: np.ndarray, n: int) -> np.ndarray:
+def _bucket(n: int) -> int:
+    """World counts are rounded up (padding worlds replay the nominal) so few model sizes get built."""
+    if n <= 64:
+        return 1 << max(int(np.ceil(np.log2(max(n, 1)))), 3)
+    return int(np.ceil(n / 64) * 64)
+
+
+def replay_windows(data: Data, params_list: list[dict], starts: np.ndarray, n: int,
+                   substep_factor: int = 1) -> np.ndarray:
     """Replay windows for every parameter set: (P, W, n, J) measured-frame positions."""
     P, W = len(params_list), len(starts)
-    rep = data.replay(P * W)
+    N = _bucket(P * W)
+    rep = data.replay(N, substep_factor)
     J = len(data.spec.joint_names)
-    base = null_params(P * W, J)
+    base = null_params(N, J)
     for i, p in enumerate(params_list):
         for w in range(W):
             fx.to_sim(p, base, i * W + w)
     rep.set_params(base, data.kp, data.kd)
-    k0 = np.tile(starts, P)
+    k0 = np.concatenate([np.tile(starts, P), np.full(N - P * W, starts[0])])
     q0, qd0 = data.q[k0], data.qd[k0]
     res = rep.run(data.rec.t, data.rec.q_cmd, data.qd_cmd, k0, n, q0, qd0)
-    return res.q.reshape(P, W, n, J)
+    return res.q[:P * W].reshape(P, W, n, J)
 
 
 def window_errors(data: Data, sim_q: np.ndarray, starts: np.ndarray) -> np.ndarray:
@@ -249,10 +302,32 @@ def window_errors(data: Data, sim_q: np.ndarray, starts: np.ndarray) -> np.ndarr
     return np.mean((sim_q - real[None]) ** 2, axis=2)
 
 
+def evidence(err_base: np.ndarray, err_hyp: np.ndarray, floor: float, level: float = 0.95) -> dict:
+    """Held-out evidence that a hypothesis improves on a base model.
+
+    err_* (W, J): per held-out window and joint mean squared output error. The statistic is the paired
+    per-window reduction of the pooled (all joints) MSE, d_w = MSE_base,w - MSE_hyp,w. Accepted when the
+    one-sided ``level`` lower confidence bound of mean(d) (Student t over the held-out windows, so the margin
+    comes from the window-to-window spread) exceeds the numerical floor (the part of the base model's error
+    that its own time discretisation could explain, which any flexible extra term can absorb), and the
+    overall held-out RMSE improves."""
+    eb, eh = err_base.mean(axis=1), err_hyp.mean(axis=1)
+    d = eb - eh
+    n = len(d)
+    mean = float(d.mean())
+    se = float(d.std(ddof=1) / np.sqrt(n)) if n > 1 else np.inf
+    tc = float(student_t.ppf(level, n - 1)) if n > 1 else np.inf
+    lcb = mean - tc * se
+    base_mse = float(eb.mean())
+    return {"gain": mean, "lcb": float(lcb), "floor": float(floor), "windows": n,
+            "share": mean / base_mse if base_mse > 0 else 0.0,
+            "rmse_base": float(np.sqrt(base_mse)), "rmse_hyp": float(np.sqrt(eh.mean())),
+            "passed": bool(lcb > floor and eh.mean() < eb.mean())}
+
+
 def oe_score(err_h: np.ndarray, err_0: np.ndarray) -> float:
-    """1 - geometric mean over joints of the MSE ratio (hypothesis / reference)."""
-    ratio = (np.mean(err_h, axis=0) + 1e-14) / (np.mean(err_0, axis=0) + 1e-14)
-    return float(1 - np.exp(np.mean(np.log(ratio))))
+    """Share of the pooled held-out MSE removed: 1 - MSE_hyp / MSE_base (all joints, all windows)."""
+    return float(1 - (np.mean(err_h) + 1e-14) / (np.mean(err_0) + 1e-14))
 
 
 @dataclass
@@ -266,9 +341,13 @@ class Diagnosis:
     fits: dict
     data: Data
     traces: dict
+    floor: dict = field(default_factory=dict)
+    retuned: list = field(default_factory=list)
+    signatures: dict = field(default_factory=dict)
 
 
-def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int = 10, log=print) -> Diagnosis:
+def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int = 8, popsize: int = 8,
+             polish_iters: int = 2, top_k: int = TOP_K, log=print) -> Diagnosis:
     data = prepare(rec, spec, nominal)
     J = len(spec.joint_names)
     log("screening (equation error)")
@@ -276,22 +355,23 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
     present = set(nominal.present)
     ranked = sorted((n for n in fx.EFFECTS), key=lambda n: -scr["effects"][n]["score"])
     cands = [n for n in ranked if scr["effects"][n]["score"] > SCREEN_MIN
-             and (fx.LIB[n].per_joint is False or scr["effects"][n]["joints"])][:TOP_K]
+             and (fx.LIB[n].per_joint is False or scr["effects"][n]["joints"])][:top_k]
     n_fit = int(round(FIT_WINDOW / data.dt))
-    n_ev = int(round(EVAL_WINDOW / data.dt))
     fit_starts = windows(data, FIT_WINDOW, heldout=False)
     if len(fit_starts) == 0:
         raise InputError("recording: no training window of 0.5 s inside one segment; segments too short")
     if len(fit_starts) > MAX_FIT_WINDOWS:
         fit_starts = fit_starts[np.linspace(0, len(fit_starts) - 1, MAX_FIT_WINDOWS).round().astype(int)]
-    ev = {"train": windows(data, EVAL_WINDOW, False), "heldout": windows(data, EVAL_WINDOW, True)}
-    for k in ev:
-        if len(ev[k]) == 0:
-            ev[k] = windows(data, FIT_WINDOW, k == "heldout")
-    n_ev = n_ev if len(windows(data, EVAL_WINDOW, True)) and len(windows(data, EVAL_WINDOW, False)) else n_fit
-    log(f"nominal replay: {len(ev['train'])} train / {len(ev['heldout'])} held-out windows")
+    ev_len = EVAL_WINDOW if len(windows(data, EVAL_WINDOW, True)) >= 4 and len(windows(data, EVAL_WINDOW, False)) else FIT_WINDOW
+    ev = {"train": windows(data, ev_len, False), "heldout": windows(data, ev_len, True)}
+    if len(ev["heldout"]) == 0 or len(ev["train"]) == 0:
+        raise InputError("recording: no held-out window of 0.5 s inside one segment; need >= 3 segments of >= 0.5 s")
+    n_ev = int(round(ev_len / data.dt))
+    log(f"nominal replay: {len(ev['train'])} train / {len(ev['heldout'])} held-out windows of {ev_len:g} s")
     fit_err0 = window_errors(data, replay_windows(data, [{}], fit_starts, n_fit), fit_starts)[0]
     norm = np.mean(fit_err0, axis=0) + 1e-12  # per-joint normaliser of the fit cost
+    idx_fit = fit_starts[:, None] + 1 + np.arange(n_fit)[None, :]
+    real_fit = data.q[idx_fit]  # (W, n, J)
 
     def hyp(effs: list[str], seed_from: dict | None = None) -> Hypothesis:
         h = Hypothesis({e: (scr["effects"][e]["joints"] if fx.LIB[e].per_joint else []) for e in effs}, J)
@@ -301,60 +381,93 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
             h.seed.update(seed_from)
         return h
 
-    def cost_fn(hyps):
-        def f(batch):
-            err = window_errors(data, replay_windows(data, [p for _, p in batch], fit_starts, n_fit), fit_starts)
-            return np.mean(np.mean(err, axis=1) / norm, axis=1)
-        return f
+    def cost_fn(batch):
+        err = window_errors(data, replay_windows(data, [p for _, p in batch], fit_starts, n_fit), fit_starts)
+        return np.mean(np.mean(err, axis=1) / norm, axis=1)
+
+    def resid_fn(batch):
+        q = replay_windows(data, [p for _, p in batch], fit_starts, n_fit)  # (B, W, n, J)
+        r = (q - real_fit[None]) / np.sqrt(norm)
+        return r.reshape(len(batch), len(fit_starts), -1)
 
     def evaluate(param_sets: list[dict]) -> dict:
-        out = {}
-        for split, st in ev.items():
-            out[split] = window_errors(data, replay_windows(data, param_sets, st, n_ev), st)
-        return out
+        return {split: window_errors(data, replay_windows(data, param_sets, st, n_ev), st) for split, st in ev.items()}
+
+    def fit(hyps: list[Hypothesis]) -> list[dict]:
+        res = fit_lockstep(hyps, lambda b: cost_fn(b), generations=generations, popsize=popsize)
+        if polish_iters > 0:
+            polish(hyps, res, resid_fn, iters=polish_iters)
+        return res
+
+    # numerical floor: the nominal's own time-discretisation error on the held-out windows. The replay
+    # integrator is first order, so err(h) ~ 2 (q_h - q_h/2) (Richardson); a spurious extra term can at most
+    # absorb this much of the error.
+    st = ev["heldout"]
+    q_h = replay_windows(data, [{}], st, n_ev)[0]
+    q_h2 = replay_windows(data, [{}], st, n_ev, substep_factor=2)[0]
+    floor_w = np.mean((2 * (q_h - q_h2)) ** 2, axis=1)  # (W, J)
+    floor = float(np.mean(floor_w))
+    log(f"numerical floor of the nominal replay: RMSE {np.sqrt(floor):.2e} rad")
 
     fits: dict[str, dict] = {}
-    singles = [hyp([c]) for c in cands if c not in present or True]
+    singles = [hyp([c]) for c in cands]
     if singles:
-        log(f"fitting {[h.label() for h in singles]} by CMA-ES")
-        res = fit_lockstep(singles, cost_fn(singles), generations=generations, popsize=8)
-        for h, r in zip(singles, res):
+        log(f"fitting {[h.label() for h in singles]} by CMA-ES ({generations} generations x {popsize})")
+        for h, r in zip(singles, fit(singles)):
             fits[h.label()] = {"hyp": h, **r}
     labels = list(fits)
     evals = evaluate([{}] + [fits[k]["params"] for k in labels])
-    base_err = {s: evals[s][0] for s in evals}
+    base_err = {s_: evals[s_][0] for s_ in evals}
     for i, k in enumerate(labels):
-        fits[k]["err"] = {s: evals[s][i + 1] for s in evals}
+        fits[k]["err"] = {s_: evals[s_][i + 1] for s_ in evals}
         fits[k]["score"] = oe_score(fits[k]["err"]["heldout"], base_err["heldout"])
-    order = sorted(labels, key=lambda k: -fits[k]["score"])
-    selected_label = None
-    if order and fits[order[0]]["score"] > ACCEPT:
-        selected_label = order[0]
-        rest = [k for k in order[1:] if fits[k]["score"] > ACCEPT / 2]
+        fits[k]["evidence"] = evidence(base_err["heldout"], fits[k]["err"]["heldout"], floor)
+        log(f"  {k}: held-out RMSE {fits[k]['evidence']['rmse_base']:.2e} -> {fits[k]['evidence']['rmse_hyp']:.2e}, "
+            f"gain LCB {fits[k]['evidence']['lcb']:.2e} vs floor {floor:.2e}: "
+            f"{'pass' if fits[k]['evidence']['passed'] else 'fail'}")
+    order = sorted(labels, key=lambda k: -fits[k]["evidence"]["gain"])
+    passed = [k for k in order if fits[k]["evidence"]["passed"]]
+    selected_label = passed[0] if passed else None
+    if selected_label:
+        # a second effect can only be significant if the single fit leaves held-out error clearly above
+        # the numerical floor (95 % lower bound of its pooled held-out MSE)
+        e1 = fits[selected_label]["err"]["heldout"].mean(axis=1)
+        nw = len(e1)
+        left_lcb = e1.mean() - (student_t.ppf(0.95, nw - 1) * e1.std(ddof=1) / np.sqrt(nw) if nw > 1 else np.inf)
+        rest = [k for k in order if k != selected_label and fits[k]["evidence"]["gain"] > 0][:2] \
+            if left_lcb > floor else []
+        if not rest:
+            log(f"single fit leaves held-out MSE {e1.mean():.2e} (LCB {left_lcb:.2e}) vs floor {floor:.2e}: no pair fit")
         if rest:
-            pairs = [hyp([selected_label] + [k], seed_from={selected_label: fits[selected_label]["params"][selected_label]})
-                     for k in rest[:2]]
+            sp = fits[selected_label]["params"]
+            pairs = [hyp([selected_label, k], seed_from={selected_label: sp[selected_label], k: fits[k]["params"][k]})
+                     for k in rest]
             log(f"fitting pairs {[h.label() for h in pairs]}")
-            res = fit_lockstep(pairs, cost_fn(pairs), generations=generations, popsize=8)
+            res = fit(pairs)
             pe = evaluate([r["params"] for r in res])
             for i, (h, r) in enumerate(zip(pairs, res)):
-                err = {s: pe[s][i] for s in pe}
-                sc = oe_score(err["heldout"], base_err["heldout"])
-                gain = oe_score(err["heldout"], fits[selected_label]["err"]["heldout"])
-                fits[h.label()] = {"hyp": h, **r, "err": err, "score": sc, "gain_over_single": gain}
-            best_pair = max((h.label() for h in pairs), key=lambda k: fits[k]["score"])
-            if fits[best_pair]["gain_over_single"] > ACCEPT:
-                selected_label = best_pair
-    # hypotheses: every effect, ranked by held-out output-error score where fitted, else screening
+                err = {s_: pe[s_][i] for s_ in pe}
+                ev_single = evidence(fits[selected_label]["err"]["heldout"], err["heldout"], floor)
+                fits[h.label()] = {"hyp": h, **r, "err": err, "score": oe_score(err["heldout"], base_err["heldout"]),
+                                   "evidence": evidence(base_err["heldout"], err["heldout"], floor),
+                                   "evidence_over_single": ev_single}
+                log(f"  {h.label()}: over {selected_label} gain LCB {ev_single['lcb']:.2e} vs floor {floor:.2e}: "
+                    f"{'pass' if ev_single['passed'] else 'fail'}")
+            ok = [h.label() for h in pairs if fits[h.label()]["evidence_over_single"]["passed"]]
+            if ok:
+                selected_label = max(ok, key=lambda k: fits[k]["evidence_over_single"]["gain"])
+    # hypotheses: every effect, ranked by held-out evidence where fitted, else by the screen
     hyps_out = []
     for n in fx.EFFECTS:
         e = scr["effects"][n]
         joints = [spec.joint_names[j] for j in e["joints"]] if fx.LIB[n].per_joint else _robot_joints(spec, n)
-        item = {"effect": n, "joints": joints, "score": round(fits[n]["score"], 4) if n in fits else None,
-                "screen_score": round(e["score"], 4), "in_nominal": n in present}
+        f = fits.get(n)
+        item = {"effect": n, "joints": joints, "in_nominal": n in present, "screen_score": round(e["score"], 5),
+                "score": round(f["score"], 4) if f else None,
+                "evidence": {k: (round(v, 9) if isinstance(v, float) else v) for k, v in f["evidence"].items()} if f else None}
         hyps_out.append(item)
-    hyps_out.sort(key=lambda h: (-(h["score"] if h["score"] is not None else -1.0), -h["screen_score"]))
-    selected = []
+    hyps_out.sort(key=lambda h: (-(h["evidence"]["gain"] if h["evidence"] else -np.inf), -h["screen_score"]))
+    selected, retuned = [], []
     final_params: dict = {}
     if selected_label:
         f = fits[selected_label]
@@ -368,30 +481,82 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
                     params[p] = {spec.joint_names[j]: {"value": float(v[j]), "std": float(std[j])} for j in joints}
                 else:
                     params[p] = {"value": float(v), "std": float(std)}
-            selected.append({"effect": eff, "joints": jn, "params": params})
-    # confounds: rival single hypotheses that explain the held-out data about equally well
-    confounds = []
-    strong = [k for k in labels if fits[k]["score"] > ACCEPT]
-    for i, a in enumerate(strong):
-        for b in strong[i + 1:]:
-            if abs(fits[a]["score"] - fits[b]["score"]) < 0.25 * max(fits[a]["score"], fits[b]["score"]):
-                confounds.append({"effects": [a, b], "scores": [round(fits[a]["score"], 4), round(fits[b]["score"], 4)],
-                                  "advice": _advice(a, b)})
+            item = {"effect": eff, "joints": jn, "params": params, "evidence": f.get("evidence_over_single", f["evidence"])
+                    if eff != selected_label.split("+")[0] else fits[eff]["evidence"]}
+            # an effect the nominal already has is not missing: its parameter was off (reported separately)
+            (retuned if eff in present else selected).append(item)
+    confounds = _confounds(fits, labels, selected_label, spec)
     fitted_err = fits[selected_label]["err"] if selected_label else base_err
     rmse = {}
     for which, errs in (("nominal", base_err), ("fitted", fitted_err)):
         rmse[which] = {}
-        for s in ("train", "heldout"):
-            per = np.sqrt(np.mean(errs[s], axis=0))
-            rmse[which][s] = {**{spec.joint_names[j]: float(per[j]) for j in range(J)},
-                              "overall": float(np.sqrt(np.mean(errs[s])))}
+        for s_ in ("train", "heldout"):
+            per = np.sqrt(np.mean(errs[s_], axis=0))
+            rmse[which][s_] = {**{spec.joint_names[j]: float(per[j]) for j in range(J)},
+                               "overall": float(np.sqrt(np.mean(errs[s_])))}
     # traces for plots: held-out windows, real / nominal / fitted
-    st = ev["heldout"]
-    qs = replay_windows(data, [{}, final_params], st, n_ev)
-    traces = {"starts": st, "n": n_ev, "nominal": qs[0], "fitted": qs[1]}
-    split = {"heldout_segments": [int(s) for s in np.unique(data.seg[data.heldout])],
-             "eval_window": n_ev * data.dt, "heldout_starts": st.tolist(), "train_starts": ev["train"].tolist()}
-    return Diagnosis(scr, hyps_out, selected, rmse, confounds, split, fits, data, traces)
+    qf = replay_windows(data, [final_params], st, n_ev)[0] if final_params else q_h
+    traces = {"starts": st, "n": n_ev, "nominal": q_h, "fitted": qf}
+    signatures = _signatures(data, st, n_ev, q_h, qf, floor_w)
+    split = {"heldout_segments": [int(x) for x in np.unique(data.seg[data.heldout])],
+             "eval_window": n_ev * data.dt, "heldout_starts": st.tolist(), "train_starts": ev["train"].tolist(),
+             "fit_starts": fit_starts.tolist()}
+    floor_out = {"rmse": float(np.sqrt(floor)), "per_joint": {spec.joint_names[j]: float(np.sqrt(np.mean(floor_w[:, j])))
+                                                              for j in range(J)},
+                 "method": "2·(q_h − q_h/2): Richardson estimate of the nominal replay's first-order time-step error"}
+    return Diagnosis(scr, hyps_out, selected, rmse, confounds, split, fits, data, traces, floor_out, retuned, signatures)
+
+
+def _signatures(data: Data, st: np.ndarray, n: int, q_nom: np.ndarray, q_fit: np.ndarray, floor_w: np.ndarray) -> dict:
+    """Does the mismatch's signature disappear after the fit? Per joint, on the held-out windows: the output
+    error's RMSE relative to the numerical floor, and its correlation with the nominal's error (what is left of
+    the original error pattern), before and after."""
+    idx = st[:, None] + 1 + np.arange(n)[None, :]
+    real = data.q[idx]
+    e0, e1 = q_nom - real, q_fit - real
+    out = {}
+    for j, name in enumerate(data.spec.joint_names):
+        fl = float(np.sqrt(np.mean(floor_w[:, j]))) + 1e-12
+        a, b = e0[..., j].reshape(-1), e1[..., j].reshape(-1)
+        proj = float(np.dot(a, b) / (np.dot(a, a) + 1e-30))  # share of the nominal error pattern left
+        out[name] = {"nominal_over_floor": float(np.sqrt(np.mean(a**2)) / fl),
+                     "fitted_over_floor": float(np.sqrt(np.mean(b**2)) / fl),
+                     "pattern_left": proj}
+    return out
+
+
+def _confounds(fits: dict, labels: list, selected_label: str | None, spec: RobotSpec) -> list:
+    """Confounded pairs: (a) rival single hypotheses whose held-out errors are not significantly different
+    (paired t over held-out windows) while both improve on the nominal; (b) inside the selected fit,
+    parameters whose estimates are strongly correlated (|ρ| > 0.9 in the sandwich covariance)."""
+    out = []
+    good = [k for k in labels if fits[k]["evidence"]["passed"]]
+    top = selected_label.split("+")[0] if selected_label else None
+    for i, a in enumerate(good):
+        for b in good[i + 1:]:
+            if top not in (a, b):
+                continue  # only rivals of the selected effect matter
+            d = fits[a]["err"]["heldout"].mean(axis=1) - fits[b]["err"]["heldout"].mean(axis=1)
+            n = len(d)
+            if n < 2:
+                continue
+            tstat = float(d.mean() / (d.std(ddof=1) / np.sqrt(n) + 1e-30))
+            if abs(tstat) < float(student_t.ppf(0.975, n - 1)):
+                out.append({"effects": [a, b], "kind": "held-out evidence indistinguishable",
+                            "scores": [round(fits[a]["score"], 4), round(fits[b]["score"], 4)],
+                            "t": round(tstat, 3), "advice": _advice(a, b)})
+    if selected_label and "corr" in fits[selected_label]:
+        f = fits[selected_label]
+        c, co = f["corr"], f["coords"]
+        for i in range(len(co)):
+            for j in range(i + 1, len(co)):
+                if abs(c[i, j]) > 0.9:
+                    na = f"{co[i][0]}.{co[i][1]}" + (f"[{spec.joint_names[co[i][2]]}]" if co[i][2] is not None else "")
+                    nb = f"{co[j][0]}.{co[j][1]}" + (f"[{spec.joint_names[co[j][2]]}]" if co[j][2] is not None else "")
+                    out.append({"effects": [co[i][0], co[j][0]], "kind": "parameter correlation",
+                                "params": [na, nb], "corr": round(float(c[i, j]), 3),
+                                "advice": _advice(co[i][0], co[j][0])})
+    return out
 
 
 def _robot_joints(spec: RobotSpec, eff: str) -> list[str]:

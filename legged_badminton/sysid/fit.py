@@ -103,3 +103,80 @@ def fit_lockstep(hyps: list[Hypothesis], cost_fn, generations: int = 15, popsize
                for e in hi}
         out.append({"params": h.decode(x), "cost": c, "std": unc, "x": x})
     return out
+
+
+def polish(hyps: list[Hypothesis], results: list[dict], resid_fn, iters: int = 2, step: float = 2e-3) -> None:
+    """Levenberg-Marquardt refinement of the CMA-ES optimum and its uncertainty, all hypotheses batched.
+
+    ``resid_fn(list of (hyp index, params)) -> (B, W, M)`` returns each candidate's normalised residual on
+    each of W fitting windows (M samples × joints); the cost is its mean square (the CMA-ES cost). The
+    Jacobian is taken by forward differences in the search coordinates. The parameter covariance is the
+    cluster-robust sandwich H⁻¹ (Σ_w g_w g_wᵀ) H⁻¹ with H = JᵀJ and g_w = J_wᵀ r_w: windows are the
+    independent units (samples inside a window are strongly autocorrelated), so no noise model is assumed.
+    Updates each result in place: params, x, cost, std (SI, per parameter) and corr (search-space
+    correlation matrix with the coordinate labels in ``coords``).
+    """
+    xs = [np.asarray(r["x"], float) for r in results]
+    for it in range(iters + 1):
+        batch, slices, signs = [], [], []
+        for i, (h, x) in enumerate(zip(hyps, xs)):
+            start = len(batch)
+            batch.append((i, h.decode(x)))
+            sg = []
+            for k in range(len(x)):
+                s = step if x[k] + step <= 1.0 else -step
+                xk = x.copy()
+                xk[k] += s
+                batch.append((i, h.decode(xk)))
+                sg.append(s)
+            slices.append((start, len(batch)))
+            signs.append(np.array(sg))
+        R = np.asarray(resid_fn(batch))  # (B, W, M)
+        props, owners = [], []
+        for i, (h, x) in enumerate(zip(hyps, xs)):
+            a, b = slices[i]
+            r0 = R[a]  # (W, M)
+            Jw = (R[a + 1:b] - r0[None]) / signs[i][:, None, None]  # (p, W, M)
+            W, M = r0.shape
+            Jm = Jw.reshape(len(x), W * M).T  # (W*M, p)
+            rv = r0.reshape(-1)
+            H = Jm.T @ Jm
+            g = Jm.T @ rv
+            results[i]["cost"] = float(np.mean(rv**2))
+            results[i]["x"], results[i]["params"] = x.copy(), h.decode(x)
+            if it == iters:
+                Hi = np.linalg.pinv(H)
+                gw = np.einsum("pwm,wm->wp", Jw, r0)  # per-window score contributions
+                meat = gw.T @ gw * W / max(W - 1, 1)
+                cov = Hi @ meat @ Hi
+                sd = np.sqrt(np.clip(np.diag(cov), 0, None))
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    corr = cov / np.outer(sd, sd)
+                corr = np.nan_to_num(corr)
+                coords = h.coords()
+                std = {e: {p: (np.zeros(h.n_joints) if LIB[e].per_joint else 0.0) for p in LIB[e].params}
+                       for e in h.effects}
+                for k, (eff, pname, j, lo, hi) in enumerate(coords):
+                    v = sd[k] * (hi - lo)
+                    if j is None:
+                        std[eff][pname] = float(v)
+                    else:
+                        std[eff][pname][j] = v
+                results[i]["std"] = std
+                results[i]["corr"] = corr
+                results[i]["coords"] = [(e, p, j) for e, p, j, _, _ in coords]
+                continue
+            D = np.diag(np.diag(H)) + 1e-12 * np.eye(len(x))
+            for lam in (1e-3, 1e-1, 1.0):
+                dx = -np.linalg.solve(H + lam * D, g)
+                props.append((i, h.decode(np.clip(x + dx, 0, 1))))
+                owners.append((i, np.clip(x + dx, 0, 1)))
+        if it == iters:
+            break
+        Rp = np.asarray(resid_fn(props))
+        costs = np.mean(Rp.reshape(len(props), -1) ** 2, axis=1)
+        for i in range(len(hyps)):
+            cands = [(c, xx) for c, (o, xx) in zip(costs, owners) if o == i]
+            c, xx = min(cands, key=lambda t: t[0])
+            if c < results[i]["cost"]:
+                xs[i] = xx

@@ -28,7 +28,12 @@ def build(diag: Diagnosis, real_path: str, nominal: str) -> dict:
         "hypotheses": diag.hypotheses, "selected": diag.selected,
         "verdict": ("no significant missing effect" if not diag.selected else
                     "missing: " + ", ".join(s["effect"] for s in diag.selected)),
-        "confounds": diag.confounds, "rmse": diag.rmse, "split": diag.split,
+        "retuned": diag.retuned, "confounds": diag.confounds, "rmse": diag.rmse, "split": diag.split,
+        "numerical_floor": diag.floor, "signature_after_fit": diag.signatures,
+        "decision_rule": ("an effect is selected when the one-sided 95 % lower confidence bound (Student t over "
+                          "held-out windows) of the paired reduction of pooled held-out MSE exceeds the nominal "
+                          "replay's numerical floor (MSE) and the overall held-out RMSE improves; a second effect "
+                          "must pass the same test against the single-effect fit"),
         "units": {"friction": "N·m", "damping": "N·m·s/rad", "armature": "kg·m²", "delay": "s", "width": "rad",
                   "limit": "N·m", "ratio": "-", "mass": "kg", "kp_scale": "-", "kd_scale": "-", "offset": "rad"},
     }, loc
@@ -37,28 +42,46 @@ def build(diag: Diagnosis, real_path: str, nominal: str) -> dict:
 def _markdown(rep: dict) -> str:
     L = [f"# Sim-to-real diagnosis: {rep['recording']}", "", f"Nominal model: `{rep['nominal']}`. "
          f"**Verdict: {rep['verdict']}.**", ""]
+    fl = rep["numerical_floor"]
+    L += [f"Numerical floor of the nominal replay (time-step error, Richardson): RMSE {fl['rmse']:.2e} rad.", ""]
     L += ["## Selected effects", ""]
     if not rep["selected"]:
-        L.append("None: no candidate improved the held-out output error enough.")
-    for s in rep["selected"]:
-        L.append(f"- **{s['effect']}** on {', '.join(s['joints'])}")
+        L.append("None: no candidate's held-out improvement exceeded the numerical floor with 95 % confidence.")
+    for s in rep["selected"] + rep.get("retuned", []):
+        ev = s["evidence"]
+        tag = " (already in the nominal: parameter re-tuned, not missing)" if s in rep.get("retuned", []) else ""
+        L.append(f"- **{s['effect']}**{tag} on {', '.join(s['joints'])}: held-out RMSE {ev['rmse_base']:.2e} -> "
+                 f"{ev['rmse_hyp']:.2e} rad; MSE gain {ev['gain']:.2e} (95 % LCB {ev['lcb']:.2e}) vs floor {ev['floor']:.2e}")
         for p, v in s["params"].items():
             if "value" in v:
-                L.append(f"  - {p} = {v['value']:.4g} ± {v['std']:.2g} {rep['units'][p]}")
+                L.append(f"  - {p} = {v['value']:.4g} ± {v['std']:.2g} {rep['units'][p]} (1σ)")
             else:
                 for j, vv in v.items():
-                    L.append(f"  - {p}[{j}] = {vv['value']:.4g} ± {vv['std']:.2g} {rep['units'][p]}")
+                    L.append(f"  - {p}[{j}] = {vv['value']:.4g} ± {vv['std']:.2g} {rep['units'][p]} (1σ)")
+    L += ["", "± is one standard deviation from the cluster-robust (sandwich) covariance of the least-squares fit "
+          "over the training windows at the optimum.", ""]
     L += ["", "## Hypotheses (ranked by held-out output-error score; screen = equation-error score)", "",
-          "| effect | joints | held-out score | screen score |", "|---|---|---|---|"]
+          "| effect | joints | held-out MSE share removed | gain LCB / floor | passed | screen score |",
+          "|---|---|---|---|---|---|"]
     for h in rep["hypotheses"]:
+        ev = h["evidence"]
         sc = "-" if h["score"] is None else f"{h['score']:.3f}"
-        L.append(f"| {h['effect']}{' (in nominal)' if h['in_nominal'] else ''} | {', '.join(h['joints'])} | {sc} | {h['screen_score']:.3f} |")
+        lf = "-" if not ev else f"{ev['lcb'] / max(ev['floor'], 1e-30):.2f}"
+        ps = "-" if not ev else ("yes" if ev["passed"] else "no")
+        L.append(f"| {h['effect']}{' (in nominal)' if h['in_nominal'] else ''} | {', '.join(h['joints'])} | {sc} | {lf} | {ps} | {h['screen_score']:.4f} |")
     if rep["confounds"]:
         L += ["", "## Confounded pairs", ""]
-        L += [f"- {c['effects'][0]} vs {c['effects'][1]} (scores {c['scores']}): {c['advice']}" for c in rep["confounds"]]
-    L += ["", "## Held-out RMSE [rad] per joint", "", "| joint | nominal | fitted |", "|---|---|---|"]
-    for j in rep["rmse"]["nominal"]["heldout"]:
-        L.append(f"| {j} | {rep['rmse']['nominal']['heldout'][j]:.5f} | {rep['rmse']['fitted']['heldout'][j]:.5f} |")
+        for c in rep["confounds"]:
+            what = f"scores {c['scores']}" if "scores" in c else f"{c['params'][0]} ~ {c['params'][1]}, ρ = {c['corr']}"
+            L.append(f"- {c['effects'][0]} vs {c['effects'][1]} ({c['kind']}; {what}): {c['advice']}")
+    L += ["", "## RMSE [rad] per joint", "", "| joint | nominal train | fitted train | nominal held-out | fitted held-out "
+          "| held-out error / floor (nominal -> fitted) |", "|---|---|---|---|---|---|"]
+    r, sg = rep["rmse"], rep["signature_after_fit"]
+    for j in r["nominal"]["heldout"]:
+        s_ = sg.get(j)
+        sig = f"{s_['nominal_over_floor']:.1f} -> {s_['fitted_over_floor']:.1f}" if s_ else ""
+        L.append(f"| {j} | {r['nominal']['train'][j]:.5f} | {r['fitted']['train'][j]:.5f} | "
+                 f"{r['nominal']['heldout'][j]:.5f} | {r['fitted']['heldout'][j]:.5f} | {sig} |")
     L += ["", "## Where the mismatch concentrates", "", "| joint | t_start | t_end | score |", "|---|---|---|---|"]
     L += [f"| {m['joint']} | {m['t_start']:.2f} | {m['t_end']:.2f} | {m['score']:.2f} |" for m in rep["mismatch"]]
     L += ["", "Plots: `overlay.png`, `residual_map.png`, `frf.png`.", ""]

@@ -304,18 +304,26 @@ class BatchedReplay:
     # -- replay ----------------------------------------------------------------------------------
     def substep_commands(self, t: np.ndarray, q_cmd: np.ndarray, qd_cmd: np.ndarray, k0: np.ndarray,
                          n_samples: int) -> tuple[np.ndarray, np.ndarray]:
-        """Held commands as the drive sees them at every substep of every world's window, (N, S*sub, J).
+        """Held commands as the drive sees them over every substep of every world's window, (N, S*sub, J).
 
         Actuation delay shifts the command stream: the drive holds the latest sample of q_cmd that was
-        sent at or before t - delay (zero-order hold, before the first sample the first one).
+        sent at or before t - delay (zero-order hold, before the first sample the first one). A substep in
+        which the delayed command switches gets the time average of the old and new command over the
+        substep, so the replay is continuous in the delay (not quantised to the substep).
         """
         N, J, sub = self.n_worlds, self.J, self.substeps
-        ts = t[k0][:, None] + np.arange(n_samples * sub)[None, :] * self.sim_dt  # (N, S*sub)
+        h = self.sim_dt
+        ts = t[k0][:, None] + np.arange(n_samples * sub)[None, :] * h  # (N, S*sub)
         delay = np.clip(self._params["delay"], 0.0, MAX_DELAY)  # (N, J)
-        tq = ts[:, :, None] - delay[:, None, :] + 1e-9 * self.sim_dt  # guard against round-off at edges
-        idx = np.clip(np.searchsorted(t, tq.reshape(-1), side="right") - 1, 0, len(t) - 1).reshape(tq.shape)
-        cols = np.broadcast_to(np.arange(J), idx.shape)
-        return q_cmd[idx, cols], qd_cmd[idx, cols]
+        ta = ts[:, :, None] - delay[:, None, :]  # substep start, in command time
+        eps = 1e-6 * h  # guard against round-off at sample edges
+        i0 = np.clip(np.searchsorted(t, (ta + eps).reshape(-1), side="right") - 1, 0, len(t) - 1).reshape(ta.shape)
+        i1 = np.clip(np.searchsorted(t, (ta + h - eps).reshape(-1), side="right") - 1, 0, len(t) - 1).reshape(ta.shape)
+        frac = np.where(i1 > i0, np.clip((ta + h - t[i1]) / h, 0.0, 1.0), 0.0)
+        cols = np.broadcast_to(np.arange(J), i0.shape)
+        qc = (1 - frac) * q_cmd[i0, cols] + frac * q_cmd[i1, cols]
+        qdc = (1 - frac) * qd_cmd[i0, cols] + frac * qd_cmd[i1, cols]
+        return qc, qdc
 
     def run(self, t: np.ndarray, q_cmd: np.ndarray, qd_cmd: np.ndarray, k0: np.ndarray, n_samples: int,
             q0: np.ndarray, qd0: np.ndarray) -> ReplayResult:
