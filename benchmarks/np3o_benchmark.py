@@ -9,146 +9,22 @@ Each run trains through rsl-rl's plain OnPolicyRunner, then evaluates the determ
 full episode on every env. Writes ``<out>/np3o_benchmark.json`` and PNG curves ``<out>/n_p3o_*.png``
 (return, cost, violation rate, kappa, std spread; mean and min/max over seeds).
 
-    python benchmarks/np3o_benchmark.py                       # full comparison (CPU: a few minutes)
+    python benchmarks/np3o_benchmark.py                       # full comparison (CPU, 1 thread: ~12 min)
     python benchmarks/np3o_benchmark.py --iterations 20 --seeds 0 --num-envs 128   # smoke run
 """
 
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import os
 import sys
 import time
-from dataclasses import replace
 
 import torch
 
+from legged_badminton.algorithms.benchmark_task import METHODS, base_train_cfg, run_one
 from legged_badminton.errors import LeggedBadmintonError
-
-METHODS = ("ppo", "ppo_soft", "np3o")
-
-
-def base_train_cfg(method: str, num_steps_per_env: int = 24) -> dict:
-    algorithm = {
-        "class_name": "legged_badminton.algorithms.n_p3o:NP3O" if method == "np3o" else "PPO",
-        "learning_rate": 1e-3,
-        "num_learning_epochs": 5,
-        "num_mini_batches": 4,
-        "clip_param": 0.2,
-        "gamma": 0.99,
-        "lam": 0.95,
-        "value_loss_coef": 1.0,
-        "entropy_coef": 0.003,
-        "desired_kl": 0.01,
-        "schedule": "adaptive",
-        "max_grad_norm": 1.0,
-        "optimizer": "adamw",
-    }
-    if method == "np3o":
-        algorithm.update({"kappa_schedule": "constant", "cost_value_loss_coef": 1.0})
-    return {
-        "num_steps_per_env": num_steps_per_env,
-        "save_interval": 10**9,
-        "obs_groups": {"actor": ["policy"], "critic": ["policy"]},
-        "algorithm": algorithm,
-        "actor": {
-            "class_name": "MLPModel",
-            "hidden_dims": [64, 64],
-            "activation": "elu",
-            "obs_normalization": True,
-            "distribution_cfg": {
-                "class_name": "HeteroscedasticGaussianDistribution",
-                "init_std": 0.6,
-                "std_type": "log",
-                # Actions are clipped by the env, so an unbounded std only buys entropy bonus: bound it.
-                "std_range": [0.01, 1.0],
-            },
-        },
-        "critic": {"class_name": "MLPModel", "hidden_dims": [64, 64], "activation": "elu", "obs_normalization": True},
-    }
-
-
-def std_spread(policy, obs) -> tuple[float, float]:
-    """Mean and spread (std over envs) of the per-env mean action std of the state-dependent distribution."""
-    with torch.inference_mode():
-        policy(obs, stochastic_output=True)
-        per_env = policy.output_std.mean(-1)
-    return float(per_env.mean()), float(per_env.std())
-
-
-def evaluate(env, policy) -> dict:
-    """One full episode per env with the deterministic (mean) policy, from fresh resets."""
-    env._reset_envs(torch.ones(env.num_envs, dtype=torch.bool, device=env.device))
-    env._ep_return.zero_()
-    env._ep_cost.zero_()
-    env.pop_stats()
-    obs = env.get_observations()
-    with torch.inference_mode():
-        for _ in range(env.max_episode_length):
-            obs, _, _, _ = env.step(policy(obs))
-    return env.pop_stats()
-
-
-def run_one(method: str, seed: int, iterations: int, num_envs: int, penalty_weight: float, device: str,
-            kappa: float | None = None, cost_type: str | None = None) -> dict:
-    from rsl_rl.runners import OnPolicyRunner
-
-    from legged_badminton.algorithms.benchmark_task import PointMassSpeedCfg, PointMassSpeedEnv
-
-    torch.manual_seed(seed)
-    env_cfg = PointMassSpeedCfg(num_envs=num_envs, soft_penalty_weight=penalty_weight if method == "ppo_soft" else 0.0)
-    for name, term in env_cfg.constraints.items():
-        if kappa is not None:
-            term = replace(term, kappa_init=kappa, kappa_max=kappa)
-        if cost_type is not None:
-            term = replace(term, cost_type=cost_type)
-        env_cfg.constraints[name] = term
-    env = PointMassSpeedEnv(env_cfg, device=device, seed=seed)
-    runner = OnPolicyRunner(env, base_train_cfg(method), log_dir=None, device=device)
-    alg = runner.alg
-
-    # Instrumentation only: keep the dict update() returns (the runner passes it to its logger, which is off here).
-    last_losses: dict = {}
-    original_update = alg.update
-
-    def recording_update():
-        out = original_update()
-        last_losses.clear()
-        last_losses.update(out)
-        return out
-
-    alg.update = recording_update
-
-    curves = {k: [] for k in ("episode_return", "violation_rate", "mean_cost", "kappa", "std_mean", "std_spread")}
-    t0 = time.time()
-    for it in range(iterations):
-        runner.learn(1, init_at_random_ep_len=(it == 0))
-        stats = env.pop_stats()
-        curves["episode_return"].append(stats["episode_return"] if stats["episodes"] else float("nan"))
-        curves["violation_rate"].append(stats["violation_rate"][0])
-        curves["mean_cost"].append(stats["mean_cost"][0])
-        curves["kappa"].append(float(alg.kappa[0]) if method == "np3o" else 0.0)
-        m, s = std_spread(alg.get_policy(), env.get_observations())
-        curves["std_mean"].append(m)
-        curves["std_spread"].append(s)
-    train_time = time.time() - t0
-    policy = runner.get_inference_policy(device=device)
-    final = evaluate(env, policy)
-    return {
-        "method": method,
-        "seed": seed,
-        "train_time_s": train_time,
-        "curves": curves,
-        "eval": {
-            "episode_return": final["episode_return"],
-            "violation_rate": final["violation_rate"][0],
-            "episode_cost": final["episode_cost"][0],
-        },
-        "last_update": {k: v for k, v in last_losses.items()},
-    }
-
 
 def summarize(runs: list[dict], tail: int) -> dict:
     summary = {}
@@ -185,7 +61,7 @@ def plot(runs: list[dict], out_dir: str, prefix: str) -> list[str]:
     labels = {"ppo": "PPO (unconstrained)", "ppo_soft": "PPO + soft penalty", "np3o": "N-P3O"}
     panels = [
         ("episode_return", "episode task return"),
-        ("mean_cost", "mean cost per step [m/s over limit]"),
+        ("mean_cost", "mean cost per step"),
         ("violation_rate", "violation rate (steps with |v| > limit)"),
         ("kappa", "kappa (N-P3O)"),
         ("std_spread", "std spread across states (std of per-env action std)"),
@@ -217,12 +93,13 @@ def plot(runs: list[dict], out_dir: str, prefix: str) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--iterations", type=int, default=150)
+    parser.add_argument("--iterations", type=int, default=300)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--num-envs", type=int, default=512)
+    parser.add_argument("--num-envs", type=int, default=256)
     parser.add_argument("--penalty-weight", type=float, default=1.0)
     parser.add_argument("--kappa", type=float, default=None, help="override the task's kappa (constant schedule)")
     parser.add_argument("--cost-type", default=None, choices=("hinge", "indicator"), help="override the task's cost")
+    parser.add_argument("--budget", type=float, default=None, help="override the task's N-P3O budget d")
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     parser.add_argument("--out", default="docs")
@@ -241,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         for seed in args.seeds:
             for method in args.methods:
                 r = run_one(method, seed, args.iterations, args.num_envs, args.penalty_weight, args.device,
-                            kappa=args.kappa, cost_type=args.cost_type)
+                            kappa=args.kappa, cost_type=args.cost_type, budget=args.budget)
                 ev = r["eval"]
                 print(
                     f"{method:9s} seed {seed}: eval return {ev['episode_return']:7.2f}  "
@@ -264,6 +141,7 @@ def main(argv: list[str] | None = None) -> int:
             "penalty_weight": args.penalty_weight,
             "kappa_override": args.kappa,
             "cost_type_override": args.cost_type,
+            "budget_override": args.budget,
             "device": args.device,
             "torch": torch.__version__,
             "train_cfg": {m: base_train_cfg(m) for m in args.methods},

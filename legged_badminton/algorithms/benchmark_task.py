@@ -13,11 +13,15 @@ the "PPO + soft penalty" baseline sets it).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import contextlib
+import io
+import time
+from dataclasses import dataclass, field, replace
 
 import torch
 from tensordict import TensorDict
 from rsl_rl.env import VecEnv
+from rsl_rl.runners import OnPolicyRunner
 
 from legged_badminton.algorithms.constraints import ConstraintManager, ConstraintTermCfg
 from legged_badminton.errors import ConfigError
@@ -29,7 +33,14 @@ def point_mass_speed(env: "PointMassSpeedEnv") -> torch.Tensor:
 
 
 def default_constraints() -> dict[str, ConstraintTermCfg]:
-    return {"speed": ConstraintTermCfg(func=point_mass_speed, limit=1.0, kappa_init=1.0, kappa_max=1.0)}
+    # Indicator cost: J_C is then the discounted violation probability and the budget (0.5 %) an allowed rate of
+    # violating steps in the *stochastic* training rollouts. The limit binds (unconstrained PPO peaks at 2-3 m/s
+    # between targets) while a speed-capped controller still earns ~95 % of the unconstrained return.
+    return {
+        "speed": ConstraintTermCfg(
+            func=point_mass_speed, limit=1.5, kappa_init=1.0, kappa_max=1.0, cost_type="indicator", budget=0.005
+        )
+    }
 
 
 @dataclass
@@ -122,6 +133,13 @@ class PointMassSpeedEnv(VecEnv):
         self._reset_stats()
         return out
 
+    def reset_all(self) -> None:
+        """Start a fresh episode in every env and clear the statistics (used for evaluation)."""
+        self._reset_envs(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
+        self._ep_return.zero_()
+        self._ep_cost.zero_()
+        self._reset_stats()
+
     # -- VecEnv ----------------------------------------------------------------------------------------------------
     def get_observations(self) -> TensorDict:
         rel = self.target - self.pos
@@ -166,3 +184,141 @@ class PointMassSpeedEnv(VecEnv):
             "log": self.constraint_manager.log_dict(),
         }
         return self.get_observations(), reward, time_outs, extras
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Training / evaluation of one method on the task (used by benchmarks/np3o_benchmark.py and the short test)
+# ----------------------------------------------------------------------------------------------------------------
+
+METHODS = ("ppo", "ppo_soft", "np3o")
+
+
+def base_train_cfg(method: str, num_steps_per_env: int = 24) -> dict:
+    algorithm = {
+        "class_name": "legged_badminton.algorithms.n_p3o:NP3O" if method == "np3o" else "PPO",
+        "learning_rate": 1e-3,
+        "num_learning_epochs": 5,
+        "num_mini_batches": 4,
+        "clip_param": 0.2,
+        "gamma": 0.99,
+        "lam": 0.95,
+        "value_loss_coef": 1.0,
+        "entropy_coef": 0.003,
+        "desired_kl": 0.01,
+        "schedule": "adaptive",
+        "max_grad_norm": 1.0,
+        "optimizer": "adamw",
+    }
+    if method == "np3o":
+        algorithm.update({"kappa_schedule": "constant", "cost_value_loss_coef": 1.0})
+    return {
+        "num_steps_per_env": num_steps_per_env,
+        "save_interval": 10**9,
+        "obs_groups": {"actor": ["policy"], "critic": ["policy"]},
+        "algorithm": algorithm,
+        "actor": {
+            "class_name": "MLPModel",
+            "hidden_dims": [64, 64],
+            "activation": "elu",
+            "obs_normalization": True,
+            "distribution_cfg": {
+                "class_name": "HeteroscedasticGaussianDistribution",
+                "init_std": 0.3,
+                "std_type": "log",
+                # Actions are clipped by the env, so an unbounded std only buys entropy bonus: bound it.
+                "std_range": [0.01, 0.6],
+            },
+        },
+        "critic": {"class_name": "MLPModel", "hidden_dims": [64, 64], "activation": "elu", "obs_normalization": True},
+    }
+
+
+def std_spread(policy, obs) -> tuple[float, float]:
+    """Mean and spread (std over envs) of the per-env mean action std of the state-dependent distribution."""
+    with torch.inference_mode():
+        policy(obs, stochastic_output=True)
+        per_env = policy.output_std.mean(-1)
+    return float(per_env.mean()), float(per_env.std())
+
+
+def evaluate(env: PointMassSpeedEnv, policy) -> dict:
+    """One full episode per env with the deterministic (mean) policy, from fresh resets."""
+    env.reset_all()
+    obs = env.get_observations()
+    with torch.inference_mode():
+        for _ in range(env.max_episode_length):
+            obs, _, _, _ = env.step(policy(obs))
+    return env.pop_stats()
+
+
+def run_one(
+    method: str,
+    seed: int,
+    iterations: int,
+    num_envs: int,
+    penalty_weight: float = 1.0,
+    device: str = "cpu",
+    kappa: float | None = None,
+    cost_type: str | None = None,
+    budget: float | None = None,
+) -> dict:
+    """Train ``method`` (one of METHODS) through rsl-rl's OnPolicyRunner; return per-iteration curves and a
+    deterministic evaluation (one full episode on every env)."""
+    if method not in METHODS:
+        raise ConfigError(f"benchmark method: expected one of {METHODS}, got {method!r}")
+    torch.manual_seed(seed)
+    env_cfg = PointMassSpeedCfg(num_envs=num_envs, soft_penalty_weight=penalty_weight if method == "ppo_soft" else 0.0)
+    for name, term in env_cfg.constraints.items():
+        if kappa is not None:
+            term = replace(term, kappa_init=kappa, kappa_max=kappa)
+        if cost_type is not None:
+            term = replace(term, cost_type=cost_type)
+        if budget is not None:
+            term = replace(term, budget=budget)
+        env_cfg.constraints[name] = term
+    env = PointMassSpeedEnv(env_cfg, device=device, seed=seed)
+    with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints the model architectures; keep the table readable
+        runner = OnPolicyRunner(env, base_train_cfg(method), log_dir=None, device=device)
+    alg = runner.alg
+
+    # Instrumentation only: keep the dict update() returns (the runner passes it to its logger, which is off here).
+    last_losses: dict = {}
+    original_update = alg.update
+
+    def recording_update():
+        out = original_update()
+        last_losses.clear()
+        last_losses.update(out)
+        return out
+
+    alg.update = recording_update
+
+    curves = {k: [] for k in ("episode_return", "violation_rate", "mean_cost", "kappa", "std_mean", "std_spread")}
+    t0 = time.time()
+    for it in range(iterations):
+        runner.learn(1, init_at_random_ep_len=(it == 0))
+        stats = env.pop_stats()
+        curves["episode_return"].append(stats["episode_return"] if stats["episodes"] else float("nan"))
+        curves["violation_rate"].append(stats["violation_rate"][0])
+        curves["mean_cost"].append(stats["mean_cost"][0])
+        curves["kappa"].append(float(alg.kappa[0]) if method == "np3o" else 0.0)
+        m, s = std_spread(alg.get_policy(), env.get_observations())
+        curves["std_mean"].append(m)
+        curves["std_spread"].append(s)
+    train_time = time.time() - t0
+    policy = runner.get_inference_policy(device=device)
+    final = evaluate(env, policy)
+    return {
+        "method": method,
+        "seed": seed,
+        "train_time_s": train_time,
+        "curves": curves,
+        "eval": {
+            "episode_return": final["episode_return"],
+            "violation_rate": final["violation_rate"][0],
+            "episode_cost": final["episode_cost"][0],
+        },
+        "last_update": {k: v for k, v in last_losses.items()},
+    }
+
+
