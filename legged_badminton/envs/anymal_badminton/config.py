@@ -1,0 +1,37 @@
+"""anymal_badminton: anymal_reach's swing mechanics + shuttle trajectories + simulated perception (paper setup)."""
+
+from __future__ import annotations
+
+from legged_badminton.envs.anymal_badminton import badminton_env as task
+from legged_badminton.envs.anymal_reach import reach_env as reach
+from legged_badminton.envs.anymal_reach.config import make_env_cfg as make_reach_env_cfg
+from legged_badminton.envs.base.config import EnvCfg, NoiseCfg, ObsTermCfg, RewardTermCfg, TrainCfg
+
+
+def make_env_cfg() -> EnvCfg:
+    cfg = make_reach_env_cfg()
+    pol = cfg.observations["policy"].terms
+    del pol["target"]  # the swing command comes from perception here, not from the ground truth
+    pol["swing_command"] = ObsTermCfg(task.swing_command, noise=NoiseCfg(0.01))
+    pol["command_valid"] = ObsTermCfg(task.command_valid)
+    pol["heading"] = ObsTermCfg(task.heading, noise=NoiseCfg(0.02))
+    pol["base_pos_court"] = ObsTermCfg(task.base_pos_court, noise=NoiseCfg(0.02))
+    pol["shuttle_camera"] = ObsTermCfg(task.shuttle_in_camera)  # already noisy: the perception noise model
+    crit = cfg.observations["critic"].terms
+    crit["true_target"] = ObsTermCfg(reach.target_rel_ee_base)
+    crit["perception_error"] = ObsTermCfg(task.perception_error_obs)
+    cfg.rewards["perception_error"] = RewardTermCfg(task.perception_error, weight=3.0)
+    cfg.rewards["face_the_net"] = RewardTermCfg(task.face_the_net, weight=0.5)
+    cfg.task.update({
+        "target_z": (1.3, 1.9),  # swing height above the floor (paper: 0.9-1.4 m above the base)
+        "swing_time": (1.5, 2.5),  # the shuttle must be seen in flight before the swing
+        "pool_size": 4096,
+        "hold_s": 2.0,  # keep the last prediction this long after the shuttle leaves the FOV (paper)
+        "camera_hfov_deg": 80.0,
+        "camera_vfov_deg": 52.0,
+    })
+    return cfg
+
+
+def make_train_cfg() -> TrainCfg:
+    return TrainCfg(experiment_name="anymal_badminton", max_iterations=7500)
