@@ -6,7 +6,7 @@ import argparse
 import json
 import sys
 
-from legged_badminton.errors import LeggedBadmintonError
+from legged_badminton.errors import ConfigError, LeggedBadmintonError
 
 
 def main(argv=None) -> int:
@@ -19,6 +19,10 @@ def main(argv=None) -> int:
     d.add_argument("--nominal", default="ideal", choices=["ideal", "project"],
                    help="ideal: rigid body + ideal PD; project: the training env's actuator model")
     d.add_argument("--out", required=True, help="report directory (report.json, report.md, PNGs)")
+    d.add_argument("--generations", type=int, default=8, help="CMA-ES generations per fit (default 8)")
+    d.add_argument("--popsize", type=int, default=8, help="CMA-ES population (parallel worlds per window)")
+    d.add_argument("--top-k", type=int, default=3, help="screened effects confirmed by output-error fits")
+    d.add_argument("--polish-iters", type=int, default=2, help="Levenberg-Marquardt iterations after CMA-ES")
     e = sub.add_parser("excite", help="write an excitation command recording")
     e.add_argument("--out", required=True)
     e.add_argument("--robot", default="dynaarm")
@@ -38,10 +42,16 @@ def main(argv=None) -> int:
             from legged_badminton.sysid import diagnose, recording, report
             from legged_badminton.sysid.sim import nominal_model, robot_spec
 
+            for name, v, lo in (("generations", a.generations, 1), ("popsize", a.popsize, 4), ("top-k", a.top_k, 1),
+                                 ("polish-iters", a.polish_iters, 0)):
+                if v < lo:
+                    raise ConfigError(f"--{name}: expected >= {lo}, got {v}")
             spec = robot_spec(a.robot)
             nom = nominal_model(spec, a.nominal)
             rec = recording.load(a.real, spec.joint_names, robot=a.robot)
-            diag = diagnose.diagnose(rec, spec, nom, log=lambda m: print(m, file=sys.stderr))
+            diag = diagnose.diagnose(rec, spec, nom, generations=a.generations, popsize=a.popsize, top_k=a.top_k,
+                                     polish_iters=a.polish_iters,
+                                     log=lambda m: print(m, file=sys.stderr))
             rep = report.write(diag, a.out, a.real, a.nominal)
             print(f"{rep['verdict']}; held-out RMSE {rep['rmse']['nominal']['heldout']['overall']:.5f} -> "
                   f"{rep['rmse']['fitted']['heldout']['overall']:.5f} rad; report in {a.out}")

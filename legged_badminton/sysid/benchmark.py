@@ -27,7 +27,7 @@ def _param_errors(sel: list, truth: list, names) -> tuple[list[float], list[bool
             tv = np.asarray(tmap[s["effect"]][p], float)
             if "value" in v:
                 errs.append(abs(v["value"] - float(tv)) / max(abs(float(tv)), 1e-9))
-                cover.append(abs(v["value"] - float(tv)) <= 2 * v["std"])
+                cover.append(bool(abs(v["value"] - float(tv)) <= 2 * v["std"]))
             else:
                 for j, vv in v.items():
                     t = tv[names.index(j)]
@@ -35,7 +35,7 @@ def _param_errors(sel: list, truth: list, names) -> tuple[list[float], list[bool
                     if np.isfinite(t) and abs(t - null) > 1e-9:
                         ref = abs(t - null) if p.endswith("_scale") else abs(t)
                         errs.append(abs(vv["value"] - t) / ref)
-                        cover.append(abs(vv["value"] - t) <= 2 * vv["std"])
+                        cover.append(bool(abs(vv["value"] - t) <= 2 * vv["std"]))
     return errs, cover
 
 
@@ -68,7 +68,7 @@ def run(case_dir: str | Path, nominal: str = "ideal", log=print) -> dict:
             r_nom, r_fit = rep["rmse"]["nominal"]["heldout"]["overall"], rep["rmse"]["fitted"]["heldout"]["overall"]
             gap = (r_nom - r_fit) / (r_nom - r_truth) if r_nom - r_truth > 1e-12 else None
         row = {"case": c.stem, "truth": tnames, "selected": [s["effect"] for s in rep["selected"]], "top1": top,
-               "correct": (top in tnames) if truth else (top is None),
+               "correct": bool((top in tnames) if truth else (top is None)),
                "all_found": sorted(tnames) == sorted(s["effect"] for s in rep["selected"]),
                "param_errors": perr, "covered_2sigma": cover,
                "gap_closed": gap, "seconds": round(elapsed, 1)}

@@ -10,10 +10,11 @@
 3. Confirm: the top screened effects are fitted by output error (CMA-ES, then Levenberg-Marquardt, which
    also gives a cluster-robust covariance) over multiple-shooting windows re-initialised from measured
    states (all hypotheses × population × windows as parallel worlds).
-4. Decide: the nominal's numerical floor (its own time-step error, Richardson estimate) bounds what a
-   spurious term could explain; an effect is selected only when the 95 % lower confidence bound of its
-   paired held-out MSE reduction (t over held-out windows) exceeds that floor. A second effect must pass the
-   same test against the single fit. Otherwise: "no significant missing effect".
+4. Decide: the nominal's numerical floor f (its own time-step error, Richardson estimate) bounds what a
+   spurious term could absorb, so per held-out window d = log((MSE_base + f) / (MSE_hyp + f)) <= log 2 for
+   any term that is not physically there. An effect is selected only when the 95 % lower confidence bound of
+   mean(d) over held-out windows exceeds log 2 and the overall held-out RMSE improves. A second effect must
+   pass the same test against the single fit. Otherwise: "no significant missing effect".
 """
 
 from __future__ import annotations
@@ -302,27 +303,44 @@ def window_errors(data: Data, sim_q: np.ndarray, starts: np.ndarray) -> np.ndarr
     return np.mean((sim_q - real[None]) ** 2, axis=2)
 
 
-def evidence(err_base: np.ndarray, err_hyp: np.ndarray, floor: float, level: float = 0.95) -> dict:
-    """Held-out evidence that a hypothesis improves on a base model.
+LOG2 = float(np.log(2.0))
 
-    err_* (W, J): per held-out window and joint mean squared output error. The statistic is the paired
-    per-window reduction of the pooled (all joints) MSE, d_w = MSE_base,w - MSE_hyp,w. Accepted when the
-    one-sided ``level`` lower confidence bound of mean(d) (Student t over the held-out windows, so the margin
-    comes from the window-to-window spread) exceeds the numerical floor (the part of the base model's error
-    that its own time discretisation could explain, which any flexible extra term can absorb), and the
-    overall held-out RMSE improves."""
+
+def evidence(err_base: np.ndarray, err_hyp: np.ndarray, floor_w: np.ndarray, level: float = 0.95) -> dict:
+    """Held-out evidence that a hypothesis improves on a base model beyond what numerics could explain.
+
+    err_* (W, J): per held-out window and joint mean squared output error; floor_w (W, J): the base model's
+    numerical floor (squared time-step error) per window and joint. Per window, with pooled (all-joint)
+    MSEs e_b, e_h and floor f, the statistic is d_w = log((e_b + f) / (e_h + f)). A term that is not
+    physically present can at best absorb the numerical error (e_h >= e_b - f), and then d_w <= log 2 in
+    every window. Accepted when the one-sided ``level`` lower confidence bound of mean(d_w) (Student t over
+    held-out windows: the margin comes from window-to-window variability) exceeds log 2, the pooled gain
+    exceeds the pooled floor and the overall held-out RMSE improves."""
     eb, eh = err_base.mean(axis=1), err_hyp.mean(axis=1)
-    d = eb - eh
+    f = floor_w.mean(axis=1)
+    d = np.log((eb + f + 1e-30) / (eh + f + 1e-30))
     n = len(d)
     mean = float(d.mean())
     se = float(d.std(ddof=1) / np.sqrt(n)) if n > 1 else np.inf
     tc = float(student_t.ppf(level, n - 1)) if n > 1 else np.inf
     lcb = mean - tc * se
     base_mse = float(eb.mean())
-    return {"gain": mean, "lcb": float(lcb), "floor": float(floor), "windows": n,
-            "share": mean / base_mse if base_mse > 0 else 0.0,
+    gain = float((eb - eh).mean())
+    return {"gain": gain, "floor": float(f.mean()), "log_ratio": mean, "log_ratio_lcb": float(lcb),
+            "threshold": LOG2, "windows": n, "share": gain / base_mse if base_mse > 0 else 0.0,
             "rmse_base": float(np.sqrt(base_mse)), "rmse_hyp": float(np.sqrt(eh.mean())),
-            "passed": bool(lcb > floor and eh.mean() < eb.mean())}
+            "passed": bool(lcb > LOG2 and gain > f.mean() and eh.mean() < eb.mean())}
+
+
+def _indistinguishable(fits: dict, a: str, b: str, floor_w: np.ndarray) -> tuple[bool, float]:
+    """Paired two-sided t test (95 %) of the floor-regularised log MSE of two hypotheses over held-out windows."""
+    f = floor_w.mean(axis=1)
+    d = np.log((fits[a]["err"]["heldout"].mean(axis=1) + f) / (fits[b]["err"]["heldout"].mean(axis=1) + f))
+    n = len(d)
+    if n < 2:
+        return True, 0.0
+    tstat = float(d.mean() / (d.std(ddof=1) / np.sqrt(n) + 1e-30))
+    return abs(tstat) < float(student_t.ppf(0.975, n - 1)), tstat
 
 
 def oe_score(err_h: np.ndarray, err_0: np.ndarray) -> float:
@@ -390,8 +408,15 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
         r = (q - real_fit[None]) / np.sqrt(norm)
         return r.reshape(len(batch), len(fit_starts), -1)
 
-    def evaluate(param_sets: list[dict]) -> dict:
-        return {split: window_errors(data, replay_windows(data, param_sets, st, n_ev), st) for split, st in ev.items()}
+    def evaluate(param_sets: list[dict], splits=("heldout",)) -> dict:
+        """Window errors per split; the held-out trajectories are kept for the plots."""
+        out = {}
+        for split in splits:
+            q = replay_windows(data, param_sets, ev[split], n_ev)
+            out[split] = window_errors(data, q, ev[split])
+            if split == "heldout":
+                out["q_heldout"] = q
+        return out
 
     def fit(hyps: list[Hypothesis]) -> list[dict]:
         res = fit_lockstep(hyps, lambda b: cost_fn(b), generations=generations, popsize=popsize)
@@ -416,18 +441,28 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
         for h, r in zip(singles, fit(singles)):
             fits[h.label()] = {"hyp": h, **r}
     labels = list(fits)
-    evals = evaluate([{}] + [fits[k]["params"] for k in labels])
-    base_err = {s_: evals[s_][0] for s_ in evals}
+    base_err = {"heldout": window_errors(data, q_h[None], st)[0]}
+    evals = evaluate([fits[k]["params"] for k in labels]) if labels else {}
     for i, k in enumerate(labels):
-        fits[k]["err"] = {s_: evals[s_][i + 1] for s_ in evals}
+        fits[k]["err"] = {"heldout": evals["heldout"][i]}
+        fits[k]["q_heldout"] = evals["q_heldout"][i]
         fits[k]["score"] = oe_score(fits[k]["err"]["heldout"], base_err["heldout"])
-        fits[k]["evidence"] = evidence(base_err["heldout"], fits[k]["err"]["heldout"], floor)
+        fits[k]["evidence"] = evidence(base_err["heldout"], fits[k]["err"]["heldout"], floor_w)
         log(f"  {k}: held-out RMSE {fits[k]['evidence']['rmse_base']:.2e} -> {fits[k]['evidence']['rmse_hyp']:.2e}, "
-            f"gain LCB {fits[k]['evidence']['lcb']:.2e} vs floor {floor:.2e}: "
+            f"log-ratio LCB {fits[k]['evidence']['log_ratio_lcb']:.2f} vs log 2: "
             f"{'pass' if fits[k]['evidence']['passed'] else 'fail'}")
     order = sorted(labels, key=lambda k: -fits[k]["evidence"]["gain"])
     passed = [k for k in order if fits[k]["evidence"]["passed"]]
     selected_label = passed[0] if passed else None
+    if selected_label:
+        # parsimony: a rival that the held-out data cannot tell apart from the best one and that needs fewer
+        # parameters is preferred (e.g. viscous damping vs a kd scale with kp at 1, when qd_cmd = 0)
+        n_par = lambda k: len(fits[k]["hyp"].coords())  # noqa: E731
+        ties = [k for k in passed[1:] if n_par(k) < n_par(selected_label)
+                and _indistinguishable(fits, k, selected_label, floor_w)[0]]
+        if ties:
+            log(f"  {ties[0]} is indistinguishable from {selected_label} on held-out data with fewer parameters")
+            selected_label = min(ties, key=lambda k: (n_par(k), -fits[k]["evidence"]["gain"]))
     if selected_label:
         # a second effect can only be significant if the single fit leaves held-out error clearly above
         # the numerical floor (95 % lower bound of its pooled held-out MSE)
@@ -446,12 +481,13 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
             res = fit(pairs)
             pe = evaluate([r["params"] for r in res])
             for i, (h, r) in enumerate(zip(pairs, res)):
-                err = {s_: pe[s_][i] for s_ in pe}
-                ev_single = evidence(fits[selected_label]["err"]["heldout"], err["heldout"], floor)
+                err = {"heldout": pe["heldout"][i]}
+                r["q_heldout"] = pe["q_heldout"][i]
+                ev_single = evidence(fits[selected_label]["err"]["heldout"], err["heldout"], floor_w)
                 fits[h.label()] = {"hyp": h, **r, "err": err, "score": oe_score(err["heldout"], base_err["heldout"]),
-                                   "evidence": evidence(base_err["heldout"], err["heldout"], floor),
+                                   "evidence": evidence(base_err["heldout"], err["heldout"], floor_w),
                                    "evidence_over_single": ev_single}
-                log(f"  {h.label()}: over {selected_label} gain LCB {ev_single['lcb']:.2e} vs floor {floor:.2e}: "
+                log(f"  {h.label()}: over {selected_label} log-ratio LCB {ev_single['log_ratio_lcb']:.2f} vs log 2: "
                     f"{'pass' if ev_single['passed'] else 'fail'}")
             ok = [h.label() for h in pairs if fits[h.label()]["evidence_over_single"]["passed"]]
             if ok:
@@ -485,8 +521,12 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
                     if eff != selected_label.split("+")[0] else fits[eff]["evidence"]}
             # an effect the nominal already has is not missing: its parameter was off (reported separately)
             (retuned if eff in present else selected).append(item)
-    confounds = _confounds(fits, labels, selected_label, spec)
-    fitted_err = fits[selected_label]["err"] if selected_label else base_err
+    confounds = _confounds(fits, labels, selected_label, spec, floor_w)
+    # training-split RMSE only for the nominal and the final model (one batched replay)
+    tr_err = evaluate([{}, final_params], ("train",))["train"]
+    base_err["train"] = tr_err[0]
+    fitted_err = {"heldout": fits[selected_label]["err"]["heldout"] if selected_label else base_err["heldout"],
+                  "train": tr_err[1]}
     rmse = {}
     for which, errs in (("nominal", base_err), ("fitted", fitted_err)):
         rmse[which] = {}
@@ -495,7 +535,7 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
             rmse[which][s_] = {**{spec.joint_names[j]: float(per[j]) for j in range(J)},
                                "overall": float(np.sqrt(np.mean(errs[s_])))}
     # traces for plots: held-out windows, real / nominal / fitted
-    qf = replay_windows(data, [final_params], st, n_ev)[0] if final_params else q_h
+    qf = fits[selected_label]["q_heldout"] if selected_label else q_h
     traces = {"starts": st, "n": n_ev, "nominal": q_h, "fitted": qf}
     signatures = _signatures(data, st, n_ev, q_h, qf, floor_w)
     split = {"heldout_segments": [int(x) for x in np.unique(data.seg[data.heldout])],
@@ -525,9 +565,9 @@ def _signatures(data: Data, st: np.ndarray, n: int, q_nom: np.ndarray, q_fit: np
     return out
 
 
-def _confounds(fits: dict, labels: list, selected_label: str | None, spec: RobotSpec) -> list:
+def _confounds(fits: dict, labels: list, selected_label: str | None, spec: RobotSpec, floor_w: np.ndarray) -> list:
     """Confounded pairs: (a) rival single hypotheses whose held-out errors are not significantly different
-    (paired t over held-out windows) while both improve on the nominal; (b) inside the selected fit,
+    (paired t of the floor-regularised log MSE over held-out windows) while both pass; (b) inside the selected fit,
     parameters whose estimates are strongly correlated (|ρ| > 0.9 in the sandwich covariance)."""
     out = []
     good = [k for k in labels if fits[k]["evidence"]["passed"]]
@@ -536,12 +576,8 @@ def _confounds(fits: dict, labels: list, selected_label: str | None, spec: Robot
         for b in good[i + 1:]:
             if top not in (a, b):
                 continue  # only rivals of the selected effect matter
-            d = fits[a]["err"]["heldout"].mean(axis=1) - fits[b]["err"]["heldout"].mean(axis=1)
-            n = len(d)
-            if n < 2:
-                continue
-            tstat = float(d.mean() / (d.std(ddof=1) / np.sqrt(n) + 1e-30))
-            if abs(tstat) < float(student_t.ppf(0.975, n - 1)):
+            same, tstat = _indistinguishable(fits, a, b, floor_w)
+            if same:
                 out.append({"effects": [a, b], "kind": "held-out evidence indistinguishable",
                             "scores": [round(fits[a]["score"], 4), round(fits[b]["score"], 4)],
                             "t": round(tstat, 3), "advice": _advice(a, b)})

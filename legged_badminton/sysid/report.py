@@ -30,10 +30,12 @@ def build(diag: Diagnosis, real_path: str, nominal: str) -> dict:
                     "missing: " + ", ".join(s["effect"] for s in diag.selected)),
         "retuned": diag.retuned, "confounds": diag.confounds, "rmse": diag.rmse, "split": diag.split,
         "numerical_floor": diag.floor, "signature_after_fit": diag.signatures,
-        "decision_rule": ("an effect is selected when the one-sided 95 % lower confidence bound (Student t over "
-                          "held-out windows) of the paired reduction of pooled held-out MSE exceeds the nominal "
-                          "replay's numerical floor (MSE) and the overall held-out RMSE improves; a second effect "
-                          "must pass the same test against the single-effect fit"),
+        "decision_rule": ("per held-out window d = log((MSE_base + floor) / (MSE_hyp + floor)) (pooled joints; floor ="
+                          " the base replay's own time-step error); a term that is not present can at most absorb the"
+                          " floor, i.e. d <= log 2. Selected when the one-sided 95 % Student-t lower bound of mean(d)"
+                          " over held-out windows exceeds log 2, the pooled MSE gain exceeds the floor and the overall"
+                          " held-out RMSE improves; a second effect must pass the same test against the single fit;"
+                          " of rivals the held-out data cannot separate, the one with fewer parameters is taken"),
         "units": {"friction": "N·m", "damping": "N·m·s/rad", "armature": "kg·m²", "delay": "s", "width": "rad",
                   "limit": "N·m", "ratio": "-", "mass": "kg", "kp_scale": "-", "kd_scale": "-", "offset": "rad"},
     }, loc
@@ -51,7 +53,8 @@ def _markdown(rep: dict) -> str:
         ev = s["evidence"]
         tag = " (already in the nominal: parameter re-tuned, not missing)" if s in rep.get("retuned", []) else ""
         L.append(f"- **{s['effect']}**{tag} on {', '.join(s['joints'])}: held-out RMSE {ev['rmse_base']:.2e} -> "
-                 f"{ev['rmse_hyp']:.2e} rad; MSE gain {ev['gain']:.2e} (95 % LCB {ev['lcb']:.2e}) vs floor {ev['floor']:.2e}")
+                 f"{ev['rmse_hyp']:.2e} rad; mean log-ratio {ev['log_ratio']:.2f} (95 % LCB {ev['log_ratio_lcb']:.2f}, "
+                 f"needs > log 2 = 0.69) over {ev['windows']} held-out windows")
         for p, v in s["params"].items():
             if "value" in v:
                 L.append(f"  - {p} = {v['value']:.4g} ± {v['std']:.2g} {rep['units'][p]} (1σ)")
@@ -61,12 +64,12 @@ def _markdown(rep: dict) -> str:
     L += ["", "± is one standard deviation from the cluster-robust (sandwich) covariance of the least-squares fit "
           "over the training windows at the optimum.", ""]
     L += ["", "## Hypotheses (ranked by held-out output-error score; screen = equation-error score)", "",
-          "| effect | joints | held-out MSE share removed | gain LCB / floor | passed | screen score |",
+          "| effect | joints | held-out MSE share removed | log-ratio LCB (needs > 0.69) | passed | screen score |",
           "|---|---|---|---|---|---|"]
     for h in rep["hypotheses"]:
         ev = h["evidence"]
         sc = "-" if h["score"] is None else f"{h['score']:.3f}"
-        lf = "-" if not ev else f"{ev['lcb'] / max(ev['floor'], 1e-30):.2f}"
+        lf = "-" if not ev else f"{ev['log_ratio_lcb']:.2f}"
         ps = "-" if not ev else ("yes" if ev["passed"] else "no")
         L.append(f"| {h['effect']}{' (in nominal)' if h['in_nominal'] else ''} | {', '.join(h['joints'])} | {sc} | {lf} | {ps} | {h['screen_score']:.4f} |")
     if rep["confounds"]:

@@ -1,0 +1,63 @@
+"""Decision rule (held-out evidence vs numerical floor) and the Levenberg-Marquardt polish / covariance."""
+
+import numpy as np
+
+from legged_badminton.sysid import fit
+from legged_badminton.sysid.diagnose import evidence
+from legged_badminton.sysid.sim import robot_spec
+
+
+def test_term_absorbing_only_numerics_is_rejected():
+    rng = np.random.default_rng(0)
+    floor = rng.uniform(0.5, 1.5, (8, 6)) * 1e-7
+    base = floor * rng.uniform(0.6, 1.2, (8, 6))  # null case: the nominal's error is numerical
+    hyp = np.maximum(base - floor, 0.0)  # the most any spurious term can remove
+    ev = evidence(base, hyp, floor)
+    assert ev["gain"] > 0 and not ev["passed"] and ev["log_ratio"] <= np.log(2) + 1e-9
+
+
+def test_real_effect_passes_even_when_one_window_dominates():
+    floor = np.full((6, 6), 1e-8)
+    base = np.full((6, 6), 3e-7)
+    base[5] = 3e-5  # one held-out window carries most of the raw gain
+    hyp = np.full((6, 6), 2e-8)
+    ev = evidence(base, hyp, floor)
+    assert ev["passed"] and ev["log_ratio_lcb"] > np.log(2)
+
+
+def test_overall_rmse_must_improve():
+    floor = np.full((6, 6), 1e-9)
+    base = np.full((6, 6), 1e-6)
+    hyp = np.full((6, 6), 1e-8)
+    hyp[0] = 5e-5  # most windows better, the pooled error worse
+    ev = evidence(base, hyp, floor)
+    assert ev["rmse_hyp"] > ev["rmse_base"] and not ev["passed"]
+
+
+def test_polish_recovers_least_squares_and_sandwich_covariance():
+    spec = robot_spec("dynaarm")
+    J = len(spec.joint_names)
+    h = fit.Hypothesis({"coulomb_friction": [1, 2]}, J)
+    rng = np.random.default_rng(3)
+    W, M = 12, 40
+    A = rng.normal(size=(W, M, 2))
+    x_true = np.array([0.3, 0.6])
+    noise = rng.normal(scale=0.05, size=(W, M))
+    b = A @ x_true + noise
+
+    def resid(batch):
+        out = []
+        for _, p in batch:
+            x = np.array([p["coulomb_friction"]["friction"][1], p["coulomb_friction"]["friction"][2]]) / 10.0
+            out.append(A @ x - b)
+        return np.array(out)
+
+    res = [{"x": np.array([0.5, 0.5]), "params": None, "cost": np.inf}]
+    fit.polish([h], res, resid, iters=3)
+    Am = A.reshape(-1, 2)
+    x_ls = np.linalg.lstsq(Am, b.reshape(-1), rcond=None)[0]
+    assert np.allclose(res[0]["x"], x_ls, atol=1e-3)
+    sd = res[0]["std"]["coulomb_friction"]["friction"][[1, 2]] / 10.0
+    sd_ols = 0.05 / np.sqrt(np.diag(Am.T @ Am))  # i.i.d. noise: the sandwich should agree within sampling error
+    assert np.all(sd > 0.4 * sd_ols) and np.all(sd < 2.5 * sd_ols)
+    assert res[0]["corr"].shape == (2, 2)
