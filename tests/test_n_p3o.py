@@ -19,6 +19,15 @@ from legged_badminton.errors import ConfigError, InputError
 NP3O_PATH = "legged_badminton.algorithms.n_p3o:NP3O"
 
 
+@pytest.fixture(autouse=True)
+def _one_thread():
+    """Tiny networks: one torch thread is faster and does not thrash a shared CPU."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 def train_cfg(steps: int = 8, **alg) -> dict:
     return {
         "num_steps_per_env": steps,

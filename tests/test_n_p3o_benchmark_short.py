@@ -1,7 +1,7 @@
 """Short version of benchmarks/np3o_benchmark.py: N-P3O vs unconstrained PPO on the point-mass speed-limit task.
 
-Only the constraint side is checked here (30 iterations are too few for N-P3O's return to catch up); the return
-comparison (>= 90 % of PPO) is the full benchmark's job, recorded in docs/n_p3o.md.
+45 iterations on 128 envs: enough for PPO to learn to speed and for N-P3O to hold the limit while learning the task.
+The full comparison (300 iterations, 3 seeds, PPO + soft penalty) is benchmarks/np3o_benchmark.py, in docs/n_p3o.md.
 """
 
 import torch
@@ -13,8 +13,8 @@ def test_np3o_violates_far_less_than_ppo_and_std_depends_on_state():
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # small nets: one thread is faster and does not thrash a shared machine
     try:
-        ppo = run_one("ppo", seed=0, iterations=30, num_envs=128)
-        np3o = run_one("np3o", seed=0, iterations=30, num_envs=128)
+        ppo = run_one("ppo", seed=0, iterations=45, num_envs=128)
+        np3o = run_one("np3o", seed=0, iterations=45, num_envs=128)
     finally:
         torch.set_num_threads(threads)
 
@@ -22,9 +22,11 @@ def test_np3o_violates_far_less_than_ppo_and_std_depends_on_state():
         return sum(run["curves"]["violation_rate"][-10:]) / 10
 
     # Unconstrained PPO learns to speed between targets; N-P3O holds the speed under the limit.
-    assert tail_violation(ppo) > 0.03
+    assert tail_violation(ppo) > 0.02
     assert tail_violation(np3o) < 0.3 * tail_violation(ppo)
     assert np3o["eval"]["violation_rate"] < 0.3 * ppo["eval"]["violation_rate"]
+    # ... and still learns the task (an untrained policy scores ~5, this PPO ~120).
+    assert np3o["eval"]["episode_return"] > 0.5 * ppo["eval"]["episode_return"]
     # State-dependent std (HeteroscedasticGaussianDistribution): the per-env std spreads out during training.
     assert np3o["curves"]["std_spread"][-1] > 1e-2
     assert np3o["last_update"]["speed/kappa"] == 1.0

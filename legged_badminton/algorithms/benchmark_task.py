@@ -5,7 +5,8 @@ or CUDA. It mirrors the structure of the robot problem: a tracking reward that i
 and a per-step state constraint (``|v| <= speed_limit``, standing in for ``|I_total| <= 8 A``) evaluated through
 a ``ConstraintManager`` and reported in ``extras["costs"]``.
 
-Dynamics: double integrator, ``v += a_max * clip(action, -1, 1) * dt``, ``p += v * dt`` (semi-implicit Euler).
+Dynamics: double integrator, ``v += a_max * clip(action, -1, 1) * dt``, ``p += v * dt`` (semi-implicit Euler),
+inside inelastic walls at ``|x|, |y| = arena_half_width``.
 A new target is drawn in a disc every ``target_period`` steps; episodes end by time-out only.
 Reward per step: ``exp(-|p - target| / reward_length)`` minus ``soft_penalty_weight * sum(costs)`` (0 by default;
 the "PPO + soft penalty" baseline sets it).
@@ -51,13 +52,20 @@ class PointMassSpeedCfg:
     target_period: int = 80
     """Steps between target changes (3 targets per episode by default)."""
     target_radius: float = 1.5
+    arena_half_width: float = 2.5
+    """Walls at |x|, |y| = arena_half_width [m]; must exceed target_radius."""
     accel_max: float = 4.0
     reward_length: float = 0.4
     soft_penalty_weight: float = 0.0
     constraints: dict[str, ConstraintTermCfg] = field(default_factory=default_constraints)
 
     def validate(self) -> None:
-        for name in ("dt", "target_radius", "accel_max", "reward_length"):
+        if not self.arena_half_width > self.target_radius:
+            raise ConfigError(
+                f"PointMassSpeedCfg.arena_half_width: expected > target_radius ({self.target_radius}), "
+                f"got {self.arena_half_width!r}"
+            )
+        for name in ("dt", "target_radius", "accel_max", "reward_length", "arena_half_width"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not value > 0:
                 raise ConfigError(f"PointMassSpeedCfg.{name}: expected a positive number, got {value!r}")
@@ -151,6 +159,11 @@ class PointMassSpeedEnv(VecEnv):
         accel = self.cfg.accel_max * actions.to(self.device).clamp(-1.0, 1.0)
         self.vel = self.vel + accel * self.cfg.dt
         self.pos = self.pos + self.vel * self.cfg.dt
+        # Arena walls (inelastic): keeps a diverging policy's observations bounded so runs stay comparable.
+        bound = self.cfg.arena_half_width
+        hit = self.pos.abs() > bound
+        self.pos = self.pos.clamp(-bound, bound)
+        self.vel = torch.where(hit, torch.zeros_like(self.vel), self.vel)
         self.episode_length_buf += 1
 
         dist = torch.linalg.vector_norm(self.target - self.pos, dim=-1)
