@@ -26,6 +26,17 @@ import torch
 from legged_badminton.algorithms.benchmark_task import METHODS, base_train_cfg, run_one
 from legged_badminton.errors import LeggedBadmintonError
 
+def rounded(obj, digits: int = 5):
+    """Floats to ``digits`` significant digits so the JSON of curves stays small and readable."""
+    if isinstance(obj, float):
+        return float(f"{obj:.{digits}g}")
+    if isinstance(obj, dict):
+        return {k: rounded(v, digits) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [rounded(v, digits) for v in obj]
+    return obj
+
+
 def summarize(runs: list[dict], tail: int) -> dict:
     summary = {}
     for method in METHODS:
@@ -47,6 +58,10 @@ def summarize(runs: list[dict], tail: int) -> dict:
         }
     if "ppo" in summary and "np3o" in summary:
         summary["np3o_return_fraction_of_ppo"] = summary["np3o"]["eval_return_mean"] / summary["ppo"]["eval_return_mean"]
+        per_seed = {r["seed"]: r["eval"]["episode_return"] for r in runs if r["method"] == "ppo"}
+        summary["np3o_return_fraction_of_ppo_per_seed"] = [
+            r["eval"]["episode_return"] / per_seed[r["seed"]] for r in runs if r["method"] == "np3o" and r["seed"] in per_seed
+        ]
     return summary
 
 
@@ -152,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     json_path = os.path.join(args.out, f"{args.prefix}_benchmark.json")
     tmp = json_path + ".tmp"
     with open(tmp, "w") as f:
-        json.dump(result, f, indent=1)
+        json.dump(rounded(result), f, indent=1)
     os.replace(tmp, json_path)
     pngs = plot(runs, args.out, args.prefix)
     print(json.dumps(summary, indent=1))
