@@ -1,0 +1,44 @@
+"""anymal_badminton: shuttles from the pool pass through the swing target at the swing time; the deployment
+perception classes (the same EKF, flight model and interception code) run inside the training env."""
+
+import torch
+
+from legged_badminton.envs import get_task
+from legged_badminton.perception import ShuttleEKF, ShuttlePerceptionPipeline
+from legged_badminton.perception.flight import ShuttleFlightModel
+
+
+def _env(n=3):
+    spec = get_task("anymal_badminton")
+    cfg = spec.env_cfg()
+    cfg.num_envs = n
+    cfg.domain_rand.push_interval_s = None
+    cfg.task["standing_ratio"] = 0.0
+    cfg.task["pool_size"] = 256
+    return spec.env_class(cfg, device="cpu")
+
+
+def test_shuttle_reaches_target_at_swing_time_and_is_perceived():
+    env = _env()
+    assert env.get_observations()["policy"].shape == (3, 76)
+    seen_estimate = torch.zeros(3, dtype=torch.bool)
+    for _ in range(260):
+        env.step(torch.zeros(3, env.num_actions))
+        seen_estimate |= env.est_valid
+        if bool(env.swing_event.any()):
+            ids = env.swing_event.nonzero().flatten()
+            # at the swing step the (true) shuttle is at the interception target, within one control step of flight
+            gap = torch.norm(env.shuttle_pos_w[ids] - env.target_pos_w[ids], dim=-1)
+            speed = torch.norm(env.shuttle_vel_w[ids], dim=-1)
+            assert torch.all(gap <= speed * env.dt + 1e-3), (gap, speed)
+    assert bool(seen_estimate.any()), "perception never produced an interception estimate"
+    err = torch.norm(env.est_intercept_w - env.target_pos_w, dim=-1)[env.est_valid]
+    assert torch.all(torch.isfinite(err))
+
+
+def test_training_and_deployment_share_one_perception_implementation():
+    env = _env(1)
+    assert type(env.perception.ekf) is ShuttleEKF
+    pipe = ShuttlePerceptionPipeline()
+    assert type(pipe.ekf) is ShuttleEKF
+    assert isinstance(env.perception.ekf.flight, ShuttleFlightModel) and isinstance(pipe.ekf.flight, ShuttleFlightModel)
