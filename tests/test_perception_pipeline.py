@@ -40,6 +40,11 @@ def test_detector_finds_the_shuttle_over_clutter():
         r = det.detect(left, right)
         assert r.reason == "ok"
         assert np.linalg.norm(r.p_cam - p) < 0.03 * p[2]
+        # A window search around a (slightly wrong) predicted pixel gives the same answer; a wrong hint falls back.
+        uv_l, uv_r = rig.project(np.array(p))
+        near = det.detect(left, right, hint=(uv_l[0] + 6, uv_l[1] - 5, uv_r[0] + 6))
+        far = det.detect(left, right, hint=(uv_l[0] + 200, uv_l[1], uv_r[0] + 200))
+        assert np.allclose(near.p_cam, r.p_cam) and np.allclose(far.p_cam, r.p_cam)
     left, right = render_stereo_pair(rig, None, bl, br, rng)
     assert det.detect(left, right).p_cam is None  # distractors (orange hue 14, dark red) are not detected
 

@@ -148,18 +148,57 @@ class StereoShuttleDetector:
         self.rig.validate()
         self.detector = HSVShuttleDetector(thresholds)
 
-    def detect(self, left: np.ndarray, right: np.ndarray) -> StereoDetection:
+    def detect(self, left: np.ndarray, right: np.ndarray, hint: tuple[float, float, float] | None = None,
+               roi_half: int = 48) -> StereoDetection:
+        """Detect and triangulate the shuttle.
+
+        ``hint`` = predicted (u_left, v, u_right) pixel position (e.g. from the tracking filter): the search runs
+        first in (2 roi_half)^2 windows around it (a fraction of the full-frame cost) and falls back to the full
+        frames if that finds no complete, matched blob.
+        """
         shape = (self.rig.height, self.rig.width)
         check_image(left, "left image", shape)
         check_image(right, "right image", shape)
-        bl, br = self.detector.blobs(left), self.detector.blobs(right)
+        if hint is not None and all(np.isfinite(hint)):
+            res = self._detect_windows(left, right, hint, roi_half)
+            if res is not None:
+                return res
+        return self._match(self.detector.blobs(left), self.detector.blobs(right))
+
+    def _window(self, img: np.ndarray, u: float, v: float, half: int):
+        h, w = img.shape[:2]
+        x0, y0 = int(max(0, min(w, u - half))), int(max(0, min(h, v - half)))
+        x1, y1 = int(max(0, min(w, u + half))), int(max(0, min(h, v + half)))
+        if x1 - x0 < 4 or y1 - y0 < 4:
+            return None
+        return img[y0:y1, x0:x1], x0, y0
+
+    def _detect_windows(self, left, right, hint, half) -> StereoDetection | None:
+        wl, wr = self._window(left, hint[0], hint[1], half), self._window(right, hint[2], hint[1], half)
+        if wl is None or wr is None:
+            return None
+        found = []
+        for (img, x0, y0) in (wl, wr):
+            b = self.detector.blobs(np.ascontiguousarray(img))
+            # A blob near the window border may be cut: let the full-frame search handle it.
+            if len(b) == 0 or np.any((b[:1, 0] < 3) | (b[:1, 1] < 3) | (b[:1, 0] > img.shape[1] - 4)
+                                     | (b[:1, 1] > img.shape[0] - 4)):
+                return None
+            b = b.copy()
+            b[:, 0] += x0
+            b[:, 1] += y0
+            found.append(b)
+        res = self._match(found[0], found[1])
+        return res if res.p_cam is not None else None
+
+    def _match(self, bl: np.ndarray, br: np.ndarray) -> StereoDetection:
         if len(bl) == 0 or len(br) == 0:
             side = "left" if len(bl) == 0 else "right"
             return StereoDetection(None, None, None, f"no blob in {side} image")
         # Pair cost: row mismatch (must be within the epipolar tolerance), positive disparity, similar area.
         dv = np.abs(bl[:, None, 1] - br[None, :, 1])
         disp = bl[:, None, 0] - br[None, :, 0]
-        ratio = np.log(bl[:, None, 2] / br[None, :, 2]).__abs__()
+        ratio = np.abs(np.log(bl[:, None, 2] / br[None, :, 2]))
         ok = (dv <= self.rig.epipolar_tol) & (disp > 0)
         if not ok.any():
             return StereoDetection(None, None, None, "no stereo match")

@@ -4,7 +4,8 @@
 
 1. check the inputs (timestamps finite and increasing, pose a rotation, images of the calibrated size); a bad
    frame is skipped with a reason and the filter state is left untouched;
-2. HSV blob in both rectified images -> triangulated point in the left optical frame -> map frame with the
+2. HSV blob in both rectified images (searched first in windows around the tracked shuttle's predicted pixel
+   position, then in the full frames) -> triangulated point in the left optical frame -> map frame with the
    camera pose *at the shutter time*;
 3. the shared :class:`ShuttleEKF` (N = 1, float64) fuses it at the shutter time;
 4. latency compensation: the filtered state at the shutter time is propagated forward by the flight model and the
@@ -28,7 +29,7 @@ import torch
 from legged_badminton.perception.detector import HSVThresholds, StereoRig, StereoShuttleDetector
 from legged_badminton.perception.ekf import EKFConfig, ShuttleEKF
 from legged_badminton.perception.errors import ImageError, PerceptionConfigError, PoseError
-from legged_badminton.perception.geometry import check_pose, transform_points
+from legged_badminton.perception.geometry import check_pose, quat_to_matrix, transform_points
 from legged_badminton.perception.interception import predict_crossings
 
 
@@ -103,6 +104,22 @@ class ShuttlePerceptionPipeline:
             return PipelineResult(held, "held")
         return PipelineResult(None, why)
 
+    def _pixel_hint(self, t_rel: float, cam_pos: np.ndarray, cam_quat: torch.Tensor):
+        """Predicted (u_left, v, u_right) of the tracked shuttle at this shutter time, or None."""
+        if not bool(self.ekf.tracking[0]):
+            return None
+        x = self.ekf.x[0].numpy()
+        dt = t_rel - float(self.ekf.t[0])
+        if not 0 <= dt <= self.ekf.config.reset_time:
+            return None
+        p, _ = self.ekf.flight.step(x[:3], x[3:], dt)  # numpy path of the shared flight model
+        rot = quat_to_matrix(cam_quat).numpy()
+        p_cam = rot.T @ (p - cam_pos)
+        if p_cam[2] < 0.3:
+            return None
+        uv_l, uv_r = self.detector.rig.project(p_cam)
+        return float(uv_l[0]), float(uv_l[1]), float(uv_r[0])
+
     def process(self, left: np.ndarray, right: np.ndarray, t_shutter: float, cam_pos, cam_quat,
                 t_now: float | None = None) -> PipelineResult:
         """One stereo frame. ``cam_pos`` (3,), ``cam_quat`` (4,) xyzw: left optical frame in the map frame at
@@ -123,13 +140,13 @@ class ShuttlePerceptionPipeline:
         quat = torch.as_tensor(np.asarray(cam_quat, dtype=np.float64))
         try:
             check_pose(pos, quat, "camera pose")
-            det = self.detector.detect(left, right)
+            t_rel = t_shutter - (self._t0 if self._t0 is not None else t_shutter)
+            det = self.detector.detect(left, right, self._pixel_hint(t_rel, pos.numpy(), quat))
         except (PoseError, ImageError) as e:
             return PipelineResult(None, f"skipped: {e}")
         self._last_t = t_shutter
         if self._t0 is None:
             self._t0 = t_shutter
-        t_rel = t_shutter - self._t0
 
         z = None
         if det.p_cam is not None:
