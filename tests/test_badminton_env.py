@@ -23,12 +23,13 @@ def test_shuttle_reaches_target_at_swing_time_and_is_perceived():
     assert env.get_observations()["policy"].shape == (3, 76)
     seen_estimate = torch.zeros(3, dtype=torch.bool)
     for _ in range(260):
+        target_before = env.target_pos_w.clone()  # a swing step re-commands the next target at its end
         env.step(torch.zeros(3, env.num_actions))
         seen_estimate |= env.est_valid
         if bool(env.swing_event.any()):
             ids = env.swing_event.nonzero().flatten()
             # at the swing step the (true) shuttle is at the interception target, within one control step of flight
-            gap = torch.norm(env.shuttle_pos_w[ids] - env.target_pos_w[ids], dim=-1)
+            gap = torch.norm(env.shuttle_pos_w[ids] - target_before[ids], dim=-1)
             speed = torch.norm(env.shuttle_vel_w[ids], dim=-1)
             assert torch.all(gap <= speed * env.dt + 1e-3), (gap, speed)
     assert bool(seen_estimate.any()), "perception never produced an interception estimate"
