@@ -114,6 +114,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--penalty-weight", type=float, default=1.0)
     parser.add_argument("--kappa", type=float, default=None, help="override the task's kappa (constant schedule)")
     parser.add_argument("--cost-type", default=None, choices=("hinge", "indicator"), help="override the task's cost")
+    parser.add_argument("--kappa-init", type=float, default=None, help="override the task's initial kappa")
+    parser.add_argument("--kappa-growth", type=float, default=None, help="exponential kappa schedule for N-P3O")
     parser.add_argument("--budget", type=float, default=None, help="override the task's N-P3O budget d")
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
@@ -133,7 +135,8 @@ def main(argv: list[str] | None = None) -> int:
         for seed in args.seeds:
             for method in args.methods:
                 r = run_one(method, seed, args.iterations, args.num_envs, args.penalty_weight, args.device,
-                            kappa=args.kappa, cost_type=args.cost_type, budget=args.budget)
+                            kappa=args.kappa, cost_type=args.cost_type, budget=args.budget,
+                            kappa_init=args.kappa_init, kappa_growth=args.kappa_growth)
                 ev = r["eval"]
                 print(
                     f"{method:9s} seed {seed}: eval return {ev['episode_return']:7.2f}  "
@@ -157,6 +160,8 @@ def main(argv: list[str] | None = None) -> int:
             "kappa_override": args.kappa,
             "cost_type_override": args.cost_type,
             "budget_override": args.budget,
+            "kappa_init_override": args.kappa_init,
+            "kappa_growth": args.kappa_growth,
             "device": args.device,
             "torch": torch.__version__,
             "train_cfg": {m: base_train_cfg(m) for m in args.methods},

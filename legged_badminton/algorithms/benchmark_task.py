@@ -274,6 +274,8 @@ def run_one(
     kappa: float | None = None,
     cost_type: str | None = None,
     budget: float | None = None,
+    kappa_growth: float | None = None,
+    kappa_init: float | None = None,
 ) -> dict:
     """Train ``method`` (one of METHODS) through rsl-rl's OnPolicyRunner; return per-iteration curves and a
     deterministic evaluation (one full episode on every env)."""
@@ -288,10 +290,15 @@ def run_one(
             term = replace(term, cost_type=cost_type)
         if budget is not None:
             term = replace(term, budget=budget)
+        if kappa_init is not None:
+            term = replace(term, kappa_init=kappa_init)
         env_cfg.constraints[name] = term
     env = PointMassSpeedEnv(env_cfg, device=device, seed=seed)
     with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints the model architectures; keep the table readable
-        runner = OnPolicyRunner(env, base_train_cfg(method), log_dir=None, device=device)
+        train_cfg = base_train_cfg(method)
+        if method == "np3o" and kappa_growth is not None:
+            train_cfg["algorithm"].update({"kappa_schedule": "exponential", "kappa_growth": kappa_growth})
+        runner = OnPolicyRunner(env, train_cfg, log_dir=None, device=device)
     alg = runner.alg
 
     # Instrumentation only: keep the dict update() returns (the runner passes it to its logger, which is off here).
