@@ -38,8 +38,12 @@ def test_hinge_and_indicator_costs():
 
 def test_arm_current_term_on_fake_env():
     env = SimpleNamespace(arm_current=torch.tensor([2.0, -7.9, 8.5, -10.0, 8.0]))
-    mgr = ConstraintManager({"arm_current": arm_current_constraint()}, num_envs=5)
-    torch.testing.assert_close(mgr.compute(env)[:, 0], torch.tensor([0.0, 0.0, 0.5, 2.0, 0.0]))
+    mgr = ConstraintManager(
+        {"arm_current": arm_current_constraint(), "arm_hinge": arm_current_constraint(cost_type="hinge")}, num_envs=5
+    )
+    costs = mgr.compute(env)
+    torch.testing.assert_close(costs[:, 0], torch.tensor([0.0, 0.0, 1.0, 1.0, 0.0]))  # 8.0 A exactly is allowed
+    torch.testing.assert_close(costs[:, 1], torch.tensor([0.0, 0.0, 0.5, 2.0, 0.0]))  # amperes over the limit
     torch.testing.assert_close(arm_current_cost(env), env.arm_current.abs())
 
 

@@ -215,9 +215,25 @@ def arm_current_cost(env: Any) -> torch.Tensor:
 
 
 def arm_current_constraint(
-    max_current: float = 8.0, kappa_init: float = 0.1, kappa_max: float = 1.0, scale: float = 1.0
+    max_current: float = 8.0,
+    kappa_init: float = 0.1,
+    kappa_max: float = 1.0,
+    cost_type: str = "indicator",
+    budget: float = 0.0,
+    scale: float = 1.0,
 ) -> ConstraintTermCfg:
-    """The paper's fuse constraint |I_total| < 8 A as a term config (hinge cost in amperes over the limit)."""
+    """The paper's fuse constraint |I_total| < 8 A as a term config.
+
+    Indicator cost by default: a fuse trips on any excess, and with an indicator ``budget`` is an allowed rate of
+    violating steps (see docs/n_p3o.md for the benchmark behind this choice). ``cost_type="hinge"`` gives amperes
+    over the limit divided by ``scale``.
+    """
     return ConstraintTermCfg(
-        func=arm_current_cost, limit=max_current, kappa_init=kappa_init, kappa_max=kappa_max, scale=scale
+        func=arm_current_cost,
+        limit=max_current,
+        kappa_init=kappa_init,
+        kappa_max=kappa_max,
+        cost_type=cost_type,
+        budget=budget,
+        scale=scale,
     )
