@@ -15,6 +15,7 @@ def _env(n=3):
     cfg.domain_rand.push_interval_s = None
     cfg.task["standing_ratio"] = 0.0
     cfg.task["pool_size"] = 256
+    cfg.task["swing_time"] = (1.2, 1.3)  # long enough for the shuttle to fly into view, short for the test
     return spec.env_class(cfg, device="cpu")
 
 
@@ -22,7 +23,7 @@ def test_shuttle_reaches_target_at_swing_time_and_is_perceived():
     env = _env()
     assert env.get_observations()["policy"].shape == (3, 76)
     seen_estimate = torch.zeros(3, dtype=torch.bool)
-    for _ in range(260):
+    for _ in range(140):
         target_before = env.target_pos_w.clone()  # a swing step re-commands the next target at its end
         env.step(torch.zeros(3, env.num_actions))
         seen_estimate |= env.est_valid
@@ -43,3 +44,19 @@ def test_training_and_deployment_share_one_perception_implementation():
     pipe = ShuttlePerceptionPipeline()
     assert type(pipe.ekf) is ShuttleEKF
     assert isinstance(env.perception.ekf.flight, ShuttleFlightModel) and isinstance(pipe.ekf.flight, ShuttleFlightModel)
+
+
+def test_np3o_trains_on_the_arm_current_constraint(tmp_path):
+    """One N-P3O iteration on the robot: costs come from the actuator model's current, kappa is logged."""
+    from rsl_rl.runners import OnPolicyRunner
+
+    spec = get_task("anymal_badminton")
+    env = _env(2)
+    assert env.costs.shape == (2, 1)
+    train = spec.train_cfg()
+    train.num_steps_per_env = 4
+    runner = OnPolicyRunner(env, train.to_rsl_rl(), str(tmp_path), device="cpu")
+    runner.learn(1)
+    assert (tmp_path / "model_0.pt").exists()
+    ckpt = torch.load(tmp_path / "model_0.pt", weights_only=False)
+    assert any("cost" in k for k in ckpt), list(ckpt)

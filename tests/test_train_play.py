@@ -67,4 +67,4 @@ def test_cli_unknown_task_is_one_line_exit_2():
                           "--device", "cpu"], capture_output=True, text=True, timeout=300)
     assert res.returncode == 2
     assert res.stderr.strip().splitlines() == [
-        res.stderr.strip().splitlines()[-1]] and "unknown task 'nope'; registered tasks: anymal_reach" in res.stderr
+        res.stderr.strip().splitlines()[-1]] and "unknown task 'nope'; registered tasks: " in res.stderr and "anymal_reach" in res.stderr

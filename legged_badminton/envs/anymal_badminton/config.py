@@ -5,7 +5,8 @@ from __future__ import annotations
 from legged_badminton.envs.anymal_badminton import badminton_env as task
 from legged_badminton.envs.anymal_reach import reach_env as reach
 from legged_badminton.envs.anymal_reach.config import make_env_cfg as make_reach_env_cfg
-from legged_badminton.envs.base.config import EnvCfg, NoiseCfg, ObsTermCfg, RewardTermCfg, TrainCfg
+from legged_badminton.algorithms.constraints import arm_current_constraint
+from legged_badminton.envs.base.config import AlgorithmCfg, EnvCfg, NoiseCfg, ObsTermCfg, RewardTermCfg, TrainCfg
 
 
 def make_env_cfg() -> EnvCfg:
@@ -22,6 +23,8 @@ def make_env_cfg() -> EnvCfg:
     crit["perception_error"] = ObsTermCfg(task.perception_error_obs)
     cfg.rewards["perception_error"] = RewardTermCfg(task.perception_error, weight=3.0)
     cfg.rewards["face_the_net"] = RewardTermCfg(task.face_the_net, weight=0.5)
+    # the arm's 8 A fuse as a hard constraint (N-P3O), from the actuator model's current every step
+    cfg.constraints = {"arm_current": arm_current_constraint(max_current=8.0)}
     cfg.task.update({
         "target_z": (1.3, 1.9),  # swing height above the floor (paper: 0.9-1.4 m above the base)
         "swing_time": (1.5, 2.5),  # the shuttle must be seen in flight before the swing
@@ -34,4 +37,7 @@ def make_env_cfg() -> EnvCfg:
 
 
 def make_train_cfg() -> TrainCfg:
-    return TrainCfg(experiment_name="anymal_badminton", max_iterations=7500)
+    """N-P3O (paper): PPO hyper-parameters of the supplement + kappa growing from 0.1 to 1 (reference schedule)."""
+    alg = AlgorithmCfg(class_name="legged_badminton.algorithms.n_p3o:NP3O",
+                       extra={"kappa_schedule": "exponential", "kappa_growth": 1.0004, "cost_value_loss_coef": 1.0})
+    return TrainCfg(experiment_name="anymal_badminton", max_iterations=7500, algorithm=alg)
