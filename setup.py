@@ -29,4 +29,6 @@ setup(
     install_requires=INSTALL_REQUIRES,
     extras_require={"test": ["pytest", "pytest-timeout"]},
     include_package_data=True,
+    # shipped perception data: default noise-model coefficients and the documented synthetic calibration set
+    package_data={"legged_badminton.perception": ["data/*.json", "data/*.npz"]},
 )
