@@ -6,6 +6,7 @@ Prints the device, wall time per stage and the verdict.
 """
 
 import argparse
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -36,9 +37,13 @@ def main():
         diagnose.prepare(rec, spec, nominal_model(spec, "ideal")).replay(1)
         t_warm = time.time() - t0
         t0 = time.time()
-        diag = diagnose.diagnose(rec, spec, nominal_model(spec, "ideal"), log=lambda m: print("  ", m))
+        load0 = os.getloadavg()
+        diag = diagnose.diagnose(rec, spec, nominal_model(spec, "ideal"),
+                                 log=lambda m: print(f"  {time.time() - t0:6.1f}s {m}", flush=True))
         rep = report.write(diag, Path(tmp) / "report", str(p), "ideal")
         t_diag = time.time() - t0
+    print(f"load average (1/5/15 min) at start {load0[0]:.1f}/{load0[1]:.1f}/{load0[2]:.1f}, at end "
+          f"{os.getloadavg()[0]:.1f}/{os.getloadavg()[1]:.1f}/{os.getloadavg()[2]:.1f} on {os.cpu_count()} cores")
     print(f"device={wp.get_device()} samples={len(rec.t)} joints={len(rec.joint_names)} rate={1 / rec.dt:.0f}Hz")
     print(f"truth simulation {t_truth:.1f}s, warm-up {t_warm:.1f}s, diagnose+report {t_diag:.1f}s (target <= 180s)")
     print(f"hidden: {[e['effect'] for e in ans['effects']]} -> {rep['verdict']}; held-out RMSE "

@@ -74,19 +74,24 @@ def run(case_dir: str | Path, nominal: str = "ideal", log=print) -> dict:
                "gap_closed": gap, "seconds": round(elapsed, 1)}
         rows.append(row)
         log(json.dumps(row))
+    summary = summarize(rows)
+    (case_dir / "benchmark.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=1))
+    return {"summary": summary, "rows": rows}
+
+
+def summarize(rows: list[dict]) -> dict:
+    """Benchmark metrics over per-case rows (also used to merge rows of runs split over processes)."""
     eff = [r for r in rows if r["truth"]]
     null = [r for r in rows if not r["truth"]]
     perr = [e for r in eff for e in r["param_errors"]]
     gaps = [r["gap_closed"] for r in eff if r["gap_closed"] is not None]
-    summary = {"cases": len(rows), "effect_cases": len(eff), "null_cases": len(null),
-               "top1_accuracy": float(np.mean([r["correct"] for r in eff])) if eff else None,
-               "null_false_positive": float(np.mean([not r["correct"] for r in null])) if null else None,
-               "median_param_error": float(np.median(perr)) if perr else None,
-               "ci_coverage_2sigma": float(np.mean([c for r in eff for c in r["covered_2sigma"]]))
-               if any(r["covered_2sigma"] for r in eff) else None,
-               "pair_cases_all_found": float(np.mean([r["all_found"] for r in eff if len(r["truth"]) == 2]))
-               if any(len(r["truth"]) == 2 for r in eff) else None,
-               "median_gap_closed": float(np.median(gaps)) if gaps else None,
-               "median_seconds": float(np.median([r["seconds"] for r in rows]))}
-    (case_dir / "benchmark.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=1))
-    return {"summary": summary, "rows": rows}
+    cover = [c for r in eff for c in r.get("covered_2sigma", [])]
+    pairs = [r for r in eff if len(r["truth"]) == 2]
+    return {"cases": len(rows), "effect_cases": len(eff), "null_cases": len(null),
+            "top1_accuracy": float(np.mean([r["correct"] for r in eff])) if eff else None,
+            "null_false_positive": float(np.mean([not r["correct"] for r in null])) if null else None,
+            "median_param_error": float(np.median(perr)) if perr else None,
+            "median_gap_closed": float(np.median(gaps)) if gaps else None,
+            "ci_coverage_2sigma": float(np.mean(cover)) if cover else None,
+            "pair_cases_all_found": float(np.mean([r["all_found"] for r in pairs])) if pairs else None,
+            "median_seconds": float(np.median([r["seconds"] for r in rows])) if rows else None}

@@ -248,17 +248,24 @@ def screen(data: Data) -> dict:
         o["joints"] = [int(j) for j in np.flatnonzero((o["share"] > JOINT_MIN) & (o["explained"] > JOINT_POWER))]
         if not fx.LIB[name].per_joint:
             o["joints"] = []
-    return {"effects": out, "residual": r, "tau_pd": tau0, "rel_power": rel}
+    return {"effects": out, "residual": r, "tau_pd": tau0, "rel_power": rel, "tau_max": np.max(np.abs(tau0), axis=0)}
 
 
 # -- output error --------------------------------------------------------------------------------
 
 def windows(data: Data, length: float, heldout: bool) -> np.ndarray:
-    """Start samples of non-overlapping windows inside single segments of the chosen split."""
+    """Start samples of non-overlapping windows inside contiguous runs of the chosen split.
+
+    Consecutive segments of the same split are joined (a window may span their boundary) unless the logged
+    position jumps there (separately recorded experiments glued together): a step larger than 10x the 99.9th
+    percentile of per-sample steps breaks the run."""
     n = int(round(length / data.dt))
     starts = []
-    seg, T = data.seg, len(data.seg)
-    bounds = np.flatnonzero(np.diff(seg) != 0) + 1
+    T = len(data.seg)
+    step = np.max(np.abs(np.diff(data.q, axis=0)), axis=1)
+    jump = step > 10 * np.percentile(step, 99.9) + 1e-12
+    brk = (np.diff(data.heldout.astype(int)) != 0) | ((np.diff(data.seg) != 0) & jump)
+    bounds = np.flatnonzero(brk) + 1
     edges = np.concatenate([[0], bounds, [T]])
     for a, b in zip(edges[:-1], edges[1:]):
         if bool(data.heldout[a]) != heldout:
@@ -379,7 +386,20 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
     if len(fit_starts) == 0:
         raise InputError("recording: no training window of 0.5 s inside one segment; segments too short")
     if len(fit_starts) > MAX_FIT_WINDOWS:
-        fit_starts = fit_starts[np.linspace(0, len(fit_starts) - 1, MAX_FIT_WINDOWS).round().astype(int)]
+        # informative windows: half where the nominal replay misses the measurement most (a missing effect
+        # that acts only in some conditions, e.g. a torque limit in fast swings, shows there), half spread
+        # evenly over the training data (so a fit may not buy those at the expense of ordinary motion)
+        # informative = large output error of the nominal, or large equation-error residual (local in time:
+        # it shows where an effect acts even when the free-run error of that window stays small)
+        e_all = window_errors(data, replay_windows(data, [{}], fit_starts, n_fit), fit_starts)[0]
+        res = scr["residual"]
+        r_all = np.stack([np.mean(res[k:k + n_fit] ** 2, axis=0) for k in fit_starts])
+        score = np.maximum(np.max(e_all / (np.mean(e_all, axis=0) + 1e-18), axis=1),
+                           np.max(r_all / (np.mean(r_all, axis=0) + 1e-18), axis=1))
+        top = list(np.argsort(score)[::-1][:MAX_FIT_WINDOWS // 2])
+        rest = [i for i in range(len(fit_starts)) if i not in top]
+        even = [rest[i] for i in np.linspace(0, len(rest) - 1, MAX_FIT_WINDOWS - len(top)).round().astype(int)]
+        fit_starts = fit_starts[np.sort(np.array(top + even, dtype=int))]
     ev_len = EVAL_WINDOW if len(windows(data, EVAL_WINDOW, True)) >= 4 and len(windows(data, EVAL_WINDOW, False)) else FIT_WINDOW
     ev = {"train": windows(data, ev_len, False), "heldout": windows(data, ev_len, True)}
     if len(ev["heldout"]) == 0 or len(ev["train"]) == 0:
@@ -395,6 +415,11 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
         h = Hypothesis({e: (scr["effects"][e]["joints"] if fx.LIB[e].per_joint else []) for e in effs}, J)
         for e in effs:
             h.seed[e] = dict(scr["effects"][e]["seed"])
+        if "torque_limit" in effs:
+            # a limit is searched (log axis) between 2 % and 120 % of the largest drive torque the nominal PD
+            # would apply along the measured trajectory (that torque is inflated where the real drive saturated)
+            for j in h.effects["torque_limit"]:
+                h.joint_bounds[("torque_limit", "limit", j)] = (0.02 * scr["tau_max"][j], 1.2 * scr["tau_max"][j])
         if seed_from:
             h.seed.update(seed_from)
         return h
@@ -474,9 +499,10 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
         if not rest:
             log(f"single fit leaves held-out MSE {e1.mean():.2e} (LCB {left_lcb:.2e}) vs floor {floor:.2e}: no pair fit")
         if rest:
-            sp = fits[selected_label]["params"]
-            pairs = [hyp([selected_label, k], seed_from={selected_label: sp[selected_label], k: fits[k]["params"][k]})
-                     for k in rest]
+            # pairs of the best single with each runner-up, and of the two runners-up (two effects that each
+            # explain part of the error can lose, one by one, to a flexible single that mimics both)
+            combos = [(selected_label, k) for k in rest] + ([tuple(rest)] if len(rest) == 2 else [])
+            pairs = [hyp(list(c), seed_from={e: fits[e]["params"][e] for e in c}) for c in combos]
             log(f"fitting pairs {[h.label() for h in pairs]}")
             res = fit(pairs)
             pe = evaluate([r["params"] for r in res])
@@ -603,6 +629,10 @@ def _robot_joints(spec: RobotSpec, eff: str) -> list[str]:
 
 def _advice(a: str, b: str) -> str:
     pair = {a, b}
+    if a == b == "gain_mismatch":
+        return "kp and kd scales trade off on this excitation: add slow holds/ramps (kp only) and fast sweeps (kd)"
+    if a == b:
+        return "parameters of one effect trade off on this excitation: excite the joints separately"
     if pair == {"viscous_damping", "gain_mismatch"}:
         return "sweep with a velocity feed-forward (qd_cmd != 0) to separate kd error from viscous damping"
     if "actuation_delay" in pair:

@@ -15,12 +15,37 @@ import numpy as np
 from legged_badminton.sysid.effects import LIB
 
 
+LOG_PARAMS = ("limit",)  # scale parameters searched on a log axis (a limit may sit anywhere in decades)
+
+
+def _from_unit(x: float, lo: float, hi: float, pname: str) -> float:
+    if pname in LOG_PARAMS and lo > 0:
+        return float(lo * (hi / lo) ** x)
+    return float(lo + x * (hi - lo))
+
+
+def _to_unit(v: float, lo: float, hi: float, pname: str) -> float:
+    if pname in LOG_PARAMS and lo > 0:
+        return float(np.log(v / lo) / np.log(hi / lo))
+    return float((v - lo) / (hi - lo))
+
+
+def _slope(x: float, lo: float, hi: float, pname: str) -> float:
+    """d value / d x of the coordinate map at x."""
+    if pname in LOG_PARAMS and lo > 0:
+        return float(_from_unit(x, lo, hi, pname) * np.log(hi / lo))
+    return float(hi - lo)
+
+
 @dataclass
 class Hypothesis:
     effects: dict[str, list[int]]  # effect -> joint indices it acts on (robot-level effects: [])
     n_joints: int
     seed: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)  # effect -> param -> (J,) or scalar
     upper_override: dict[tuple[str, str], float] = field(default_factory=dict)
+    # per-joint search bounds (effect, param, joint) -> (lower, upper), e.g. a torque limit scaled to the
+    # torque that joint actually carries
+    joint_bounds: dict[tuple[str, str, int], tuple[float, float]] = field(default_factory=dict)
 
     def coords(self) -> list[tuple[str, str, int | None, float, float]]:
         """(effect, param, joint or None, lower, upper) per search coordinate."""
@@ -30,7 +55,7 @@ class Hypothesis:
             for pi, pname in enumerate(e.params):
                 lo, hi = e.lower[pi], self.upper_override.get((eff, pname), e.upper[pi])
                 if e.per_joint:
-                    out += [(eff, pname, j, lo, hi) for j in joints]
+                    out += [(eff, pname, j, *self.joint_bounds.get((eff, pname, j), (lo, hi))) for j in joints]
                 else:
                     out.append((eff, pname, None, lo, hi))
         return out
@@ -43,7 +68,7 @@ class Hypothesis:
             out[eff] = {p: (np.full(self.n_joints, e.null[i]) if e.per_joint else float(e.null[i]))
                         for i, p in enumerate(e.params)}
         for xi, (eff, pname, j, lo, hi) in zip(np.clip(x, 0, 1), self.coords()):
-            v = lo + xi * (hi - lo)
+            v = _from_unit(xi, lo, hi, pname)
             if j is None:
                 out[eff][pname] = float(v)
             else:
@@ -57,8 +82,8 @@ class Hypothesis:
             if v is None:
                 v = LIB[eff].null[LIB[eff].params.index(pname)]
             v = float(v if j is None else np.asarray(v)[j])
-            v = lo if not np.isfinite(v) else v
-            x.append((v - lo) / (hi - lo))
+            v = (hi if v > 0 else lo) if not np.isfinite(v) else v  # +inf (no limit) -> the loosest bound
+            x.append(_to_unit(min(max(v, lo), hi), lo, hi, pname))
         return np.clip(np.array(x), 0.02, 0.98)
 
     def label(self) -> str:
@@ -77,8 +102,9 @@ def fit_lockstep(hyps: list[Hypothesis], cost_fn, generations: int = 15, popsize
             opts["popsize"] = popsize
         ess.append(cma.CMAEvolutionStrategy(x0, sigma0, opts))
     best = [(np.inf, h.encode(h.seed)) for h in hyps]
+    dead: set[int] = set()
     for _ in range(generations):
-        active = [i for i, es in enumerate(ess) if not es.stop()]
+        active = [i for i, es in enumerate(ess) if i not in dead and not es.stop()]
         if not active:
             break
         asks = {i: ess[i].ask() for i in active}
@@ -88,10 +114,15 @@ def fit_lockstep(hyps: list[Hypothesis], cost_fn, generations: int = 15, popsize
         for i in active:
             c = costs[k:k + len(asks[i])]
             k += len(asks[i])
-            ess[i].tell(asks[i], list(map(float, c)))
             j = int(np.argmin(c))
             if c[j] < best[i][0]:
                 best[i] = (float(c[j]), np.asarray(asks[i][j]))
+            try:
+                ess[i].tell(asks[i], list(map(float, c)))
+            except ValueError:
+                # pycma can fail to rescale its step size on 1-D problems at the bounds; keep the best so far
+                # (the Levenberg-Marquardt polish continues from it)
+                dead.add(i)
     out = []
     for h, es, (c, x) in zip(hyps, ess, best):
         # search-distribution spread at the end, mapped to physical units (a scale of how well the data
@@ -157,7 +188,7 @@ def polish(hyps: list[Hypothesis], results: list[dict], resid_fn, iters: int = 2
                 std = {e: {p: (np.zeros(h.n_joints) if LIB[e].per_joint else 0.0) for p in LIB[e].params}
                        for e in h.effects}
                 for k, (eff, pname, j, lo, hi) in enumerate(coords):
-                    v = sd[k] * (hi - lo)
+                    v = sd[k] * _slope(x[k], lo, hi, pname)  # delta method through the coordinate map
                     if j is None:
                         std[eff][pname] = float(v)
                     else:
