@@ -26,7 +26,7 @@ from legged_badminton.assets import robot_path
 from legged_badminton.envs.base.config import EnvCfg
 from legged_badminton.errors import ConfigError
 from legged_badminton.utils.joints import resolve_joint_values
-from legged_badminton.utils.math import quat_rotate, quat_rotate_inv
+from legged_badminton.utils.math import quat_mul, quat_rotate, quat_rotate_inv
 
 wp.config.quiet = True
 
@@ -396,8 +396,6 @@ class LeggedEnv:
         b, tf = self._sites_t[key]
         bq = self.body_q[:, b]
         p = bq[:, :3] + quat_rotate(bq[:, 3:7], tf[:3].expand(self.num_envs, 3))
-        from legged_badminton.utils.math import quat_mul
-
         q = quat_mul(bq[:, 3:7], tf[3:].expand(self.num_envs, 4))
         com = bq[:, :3] + quat_rotate(bq[:, 3:7], self._body_com[:, b])
         v = self.body_qd[:, b, :3] + torch.cross(self.body_qd[:, b, 3:6], p - com, dim=-1)
