@@ -122,3 +122,20 @@ def test_noise_config_validation():
 
     with pytest.raises(ConfigError, match="noise.scale"):
         NoiseCfg(-1.0)
+
+
+def test_graph_replay_matches_eager_stepping():
+    """The captured physics graph (what runs on CUDA) must step exactly like the Python substep loop."""
+    def rollout(mode):
+        cfg = small_reach_cfg(num_envs=2)
+        cfg.sim.graph_capture = mode
+        env = get_task("anymal_reach").env_class(cfg, device="cpu")
+        assert (env.graph is not None) == (mode == "always")
+        g = torch.Generator().manual_seed(1)
+        for _ in range(6):
+            env.step(torch.randn(2, env.num_actions, generator=g) * 0.3)
+        return env.joint_q_all.clone(), env.arm_current.clone()
+
+    (q_graph, i_graph), (q_eager, i_eager) = rollout("always"), rollout("never")
+    torch.testing.assert_close(q_graph, q_eager, rtol=0, atol=1e-5)
+    torch.testing.assert_close(i_graph, i_eager, rtol=1e-4, atol=1e-5)

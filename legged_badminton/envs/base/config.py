@@ -59,7 +59,9 @@ class RewardTermCfg:
 class SimCfg:
     dt: float = 0.005  # physics step [s]
     decimation: int = 2  # physics steps per control step; control dt = dt * decimation (paper: 0.01 s)
-    use_cuda_graph: bool = True
+    # capture the physics substeps in a graph: "cuda" (on CUDA devices), "always" (Warp also captures on the CPU;
+    # used by the tests to check graph replay against eager stepping), "never"
+    graph_capture: str = "cuda"
     solver: str = "newton"
     iterations: int = 10
     ls_iterations: int = 10
@@ -134,6 +136,8 @@ class EnvCfg:
         """Field-level checks; raises ConfigError naming the field. Joint-name checks happen when the robot loads."""
         if not (isinstance(self.num_envs, int) and self.num_envs >= 1):
             raise ConfigError(f"env.num_envs: expected an integer >= 1, got {self.num_envs!r}")
+        if self.sim.graph_capture not in ("cuda", "always", "never"):
+            raise ConfigError(f"env.sim.graph_capture: expected 'cuda', 'always' or 'never', got {self.sim.graph_capture!r}")
         if not self.sim.dt > 0:
             raise ConfigError(f"env.sim.dt: expected > 0 s, got {self.sim.dt}")
         if not (isinstance(self.sim.decimation, int) and self.sim.decimation >= 1):

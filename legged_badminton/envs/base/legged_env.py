@@ -299,9 +299,13 @@ class LeggedEnv:
             self.model, solver=s.solver, integrator=s.integrator, cone=s.cone, iterations=s.iterations,
             ls_iterations=s.ls_iterations, njmax=s.njmax, nconmax=s.nconmax, use_mujoco_contacts=True)
         self.graph = None
-        if s.use_cuda_graph and wp.get_device(self.device).is_cuda:
+        # warm-up step in every mode (kernels load, lazy solver buffers allocate, outside any capture); the reset that
+        # follows puts the state back, so graph and eager stepping start from identical solver data
+        with self._warp_section():
+            self._simulate()
+        is_cuda = wp.get_device(self.device).is_cuda
+        if s.graph_capture == "always" or (s.graph_capture == "cuda" and is_cuda):
             with self._warp_section():
-                self._simulate()  # warm-up: kernels load and lazy buffers allocate outside the capture
                 with wp.ScopedCapture(device=self.device) as capture:
                     self._simulate()
             self.graph = capture.graph
