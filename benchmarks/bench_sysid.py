@@ -37,15 +37,18 @@ def main():
         diagnose.prepare(rec, spec, nominal_model(spec, "ideal")).replay(1)
         t_warm = time.time() - t0
         t0 = time.time()
+        c0 = time.process_time()
         load0 = os.getloadavg()
         diag = diagnose.diagnose(rec, spec, nominal_model(spec, "ideal"),
                                  log=lambda m: print(f"  {time.time() - t0:6.1f}s {m}", flush=True))
         rep = report.write(diag, Path(tmp) / "report", str(p), "ideal")
         t_diag = time.time() - t0
+        c_diag = time.process_time() - c0
     print(f"load average (1/5/15 min) at start {load0[0]:.1f}/{load0[1]:.1f}/{load0[2]:.1f}, at end "
           f"{os.getloadavg()[0]:.1f}/{os.getloadavg()[1]:.1f}/{os.getloadavg()[2]:.1f} on {os.cpu_count()} cores")
     print(f"device={wp.get_device()} samples={len(rec.t)} joints={len(rec.joint_names)} rate={1 / rec.dt:.0f}Hz")
-    print(f"truth simulation {t_truth:.1f}s, warm-up {t_warm:.1f}s, diagnose+report {t_diag:.1f}s (target <= 180s)")
+    print(f"truth simulation {t_truth:.1f}s, warm-up {t_warm:.1f}s, diagnose+report {t_diag:.1f}s wall, "
+          f"{c_diag:.1f}s CPU of this process (target <= 180s)")
     print(f"hidden: {[e['effect'] for e in ans['effects']]} -> {rep['verdict']}; held-out RMSE "
           f"{rep['rmse']['nominal']['heldout']['overall']:.5f} -> {rep['rmse']['fitted']['heldout']['overall']:.5f}")
 
