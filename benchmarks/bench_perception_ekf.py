@@ -7,6 +7,11 @@ One timed step = copy this step's measurements into the static input buffer + Sh
 RK4 prediction with Jacobian, covariance propagation, gated Joseph update, two-point init) for all envs, 70 % of
 them detecting. On CUDA the step is captured once in a CUDA graph and replayed; eager timings are printed too.
 Timing uses CUDA events after warm-up and synchronisation.
+
+"ops per step" is the number of ATen operators one eager step dispatches, views and allocations excluded
+(``legged_badminton.perception.opcount``): device-independent, deterministic, and on CUDA about the number of
+kernels, which sets the time of a launch-bound graph replay. On CUDA the kernels (and memsets/memcpys) of one
+eager step are also counted with the profiler.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import time
 import torch
 
 from legged_badminton.perception import ShuttleEKF, TrajectoryPool, TrajectoryPoolConfig
+from legged_badminton.perception.opcount import count_ops
 
 
 def make_inputs(n, steps, device, dtype, dt):
@@ -30,6 +36,17 @@ def make_inputs(n, steps, device, dtype, dt):
     z = P + 0.04 * torch.randn(P.shape, generator=gen, dtype=dtype)
     det = flying & (torch.rand(flying.shape, generator=gen) < 0.7)
     return z.transpose(0, 1).contiguous().to(device), det.transpose(0, 1).contiguous().to(device)
+
+
+def cuda_activities_per_step(fn) -> int:
+    """GPU activities (kernels, memsets, memcpys) recorded by the profiler during one call of ``fn``."""
+    from torch.profiler import ProfilerActivity, profile
+
+    torch.cuda.synchronize()
+    with profile(activities=[ProfilerActivity.CUDA]) as prof:
+        fn()
+        torch.cuda.synchronize()
+    return sum(1 for e in prof.events() if e.device_type == torch.autograd.DeviceType.CUDA)
 
 
 def main():
@@ -55,6 +72,14 @@ def main():
     name = torch.cuda.get_device_name(dev) if dev.type == "cuda" else platform.processor() or platform.machine()
     print(f"device: {dev} ({name}), torch {torch.__version__}, num_envs {n}, dtype float32, "
           f"torch.compile {'on' if args.compile else 'off'}")
+    # Operator count of one eager step (a separate eager filter, so that a compiled one is not traced twice).
+    counted = ShuttleEKF(n, device=dev, dtype=dtype)
+    for k in range(3):
+        counted.step(torch.full((n,), (k + 1) * dt, device=dev, dtype=dtype), Z[k], D[k])
+    t_next = torch.full((n,), 4 * dt, device=dev, dtype=dtype)
+    ops = count_ops(lambda: counted.step(t_next, Z[3], D[3]))
+    print(f"ops per step: {ops.compute} (eager ATen operators of ShuttleEKF.step; plus {ops.views} "
+          f"views/allocations, no kernel)")
     if dev.type == "cuda":
         s = torch.cuda.Stream()
         s.wait_stream(torch.cuda.current_stream())
@@ -64,6 +89,11 @@ def main():
                 one_step()
         torch.cuda.current_stream().wait_stream(s)
         torch.cuda.synchronize()
+        try:
+            print(f"GPU activities per step (profiler: kernels + memsets + memcpys, incl. the input copy): "
+                  f"{cuda_activities_per_step(one_step)}")
+        except (RuntimeError, AttributeError) as e:  # profiler unavailable (e.g. no CUPTI): timing still runs
+            print(f"GPU activity count unavailable: {e}")
 
         def timed(fn, steps):
             start, end = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
