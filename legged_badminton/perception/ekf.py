@@ -35,7 +35,6 @@ from scipy.stats import chi2
 
 from legged_badminton.perception.errors import PerceptionConfigError, PerceptionInputError, TimestampError
 from legged_badminton.perception.flight import DEFAULT_G, DEFAULT_L, ShuttleFlightModel
-from legged_badminton.perception.geometry import inv3x3
 
 EMPTY, PENDING, TRACKING = 0, 1, 2
 
@@ -227,9 +226,10 @@ class ShuttleEKF:
         #   Jacobian polynomial in the midpoint speed s (see _predict); [28] process-noise variance.
         c1, c2 = torch.zeros(29, dtype=torch.float64), torch.zeros(29, dtype=torch.float64)
         c1[0], c1[1] = 1 / m, 0.5 / m
-        c1[2:5] = torch.tensor([1 / 2, 1 / 3, 1 / 6], dtype=torch.float64) / m  # p' = p + h/2 v2 + h/3 v3 + h/6 v4 - h^2/12 a1
+        # p' = p + h/2 v2 + h/3 v3 + h/6 v4 - h^2/12 a1;  v' = v + h/6 (a1 + 2 a2 + 2 a3 + a4)
+        c1[2:5] = torch.tensor([1 / 2, 1 / 3, 1 / 6], dtype=torch.float64) / m
         c2[5] = -1 / 12 / m ** 2
-        c1[12:16] = torch.tensor([1 / 6, 1 / 3, 1 / 3, 1 / 6], dtype=torch.float64) / m  # v' = v + h/6 (a1 + 2 a2 + 2 a3 + a4)
+        c1[12:16] = torch.tensor([1 / 6, 1 / 3, 1 / 3, 1 / 6], dtype=torch.float64) / m
         c1[16] = 1 / m  # alpha = h - (h^2 / 2L) s
         c2[20:22] = -1 / (2 * L) / m ** 2  # alpha, beta: -(h^2 / 2L) s
         c1[22:24] = -1 / L / m  # gamma, delta: -(h / L) s
@@ -436,7 +436,8 @@ class ShuttleEKF:
         # Two-point initialisation candidate (used where a PENDING env gets its second point).
         dtp = d[:, 1:2].clamp_min(1e-6)
         v_fd = (z - pending_z) / dtp
-        v0 = torch.addcmul(v_fd, dtp, _addcmul(self._g3, _norm(v_fd), v_fd, -1.0 / self.config.L), value=0.5)  # average -> end-of-interval velocity
+        acc = _addcmul(self._g3, _norm(v_fd), v_fd, -1.0 / self.config.L)
+        v0 = torch.addcmul(v_fd, dtp, acc, value=0.5)  # average -> end-of-interval velocity
         speed = torch.linalg.vector_norm(v0, dim=-1, keepdim=True)
 
         # Discrete inputs -> table code (see decision_logic).
