@@ -24,7 +24,8 @@ from legged_badminton.utils.joints import resolve_joint_values
 
 
 @wp.func
-def _dc_motor_clip(tau: float, omega: float, tau_sat: float, tau_lim: float, omega_lim: float):
+def dc_motor_clip(tau: float, omega: float, tau_sat: float, tau_lim: float, omega_lim: float):
+    """DC-motor torque-speed law: the torque range shrinks with speed in the driving direction (shared with sysid)."""
     hi = wp.clamp(tau_sat * (1.0 - omega / omega_lim), 0.0, tau_lim)
     lo = wp.clamp(tau_sat * (-1.0 - omega / omega_lim), -tau_lim, 0.0)
     return wp.clamp(tau, lo, hi)
@@ -73,7 +74,7 @@ def actuator_kernel(
             err = err + r * (target[w, s] - joint_q[q0 + q_index[s]])
             vel = vel + r * joint_qd[d0 + qd_index[s]]
         tau = kp[a] * err - kd[a] * vel
-        tau = _dc_motor_clip(tau, vel, tau_sat[a], tau_lim[a], omega_lim[a])
+        tau = dc_motor_clip(tau, vel, tau_sat[a], tau_lim[a], omega_lim[a])
         tau_motor[w, a] = tau
         omega_motor[w, a] = vel
         tau_joint[w, a] = tau

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
+from legged_badminton.actuators.model import dc_motor_clip
 from legged_badminton.errors import ConfigError, InputError
 
 wp.config.quiet = True
@@ -191,11 +192,8 @@ def _drive_torque(
         else:
             e = 0.0
         tau = kp[w, j] * e + kd[w, j] * ed
-        lim = limit[w, j]
-        # DC-motor torque-speed law of the nominal (sat = inf for a constant clamp), then the limit
-        hi = wp.min(wp.max(sat[j] * (1.0 - om / omega_lim[j]), 0.0), lim)
-        lo = wp.max(wp.min(sat[j] * (-1.0 - om / omega_lim[j]), 0.0), -lim)
-        joint_f[base + j] = wp.clamp(tau, lo, hi)
+        # the project's DC-motor torque-speed law (sat = inf for a constant clamp), then the limit
+        joint_f[base + j] = dc_motor_clip(tau, om, sat[j], limit[w, j], omega_lim[j])
     if sh >= 0 and el >= 0:
         joint_f[base + sh] = joint_f[base + sh] + r * joint_f[base + el]
     # the diagonal of the drive damping is also written into joint_damping, which MuJoCo integrates
