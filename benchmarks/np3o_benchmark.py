@@ -3,14 +3,16 @@
 Methods (same network, same heteroscedastic std, same PPO hyper-parameters):
   ppo       rsl-rl PPO, no constraint handling (the unconstrained reference return)
   ppo_soft  rsl-rl PPO, reward minus ``penalty_weight * cost`` (same cost as N-P3O)
-  np3o      legged_badminton.algorithms.n_p3o:NP3O
+  np3o      legged_badminton.algorithms.n_p3o:NP3O (adaptive kappa schedule, see benchmark_task.base_train_cfg)
 
 Each run trains through rsl-rl's plain OnPolicyRunner, then evaluates the deterministic (mean) policy for one
 full episode on every env. Writes ``<out>/np3o_benchmark.json`` and PNG curves ``<out>/n_p3o_*.png``
 (return, cost, violation rate, kappa, std spread; mean and min/max over seeds).
 
-    python benchmarks/np3o_benchmark.py                       # full comparison (CPU, 1 thread: ~12 min)
+    python benchmarks/np3o_benchmark.py --threads 1 --jobs 2 --out docs   # full comparison: 600 it, 3 seeds, ~25 min
     python benchmarks/np3o_benchmark.py --iterations 20 --seeds 0 --num-envs 128   # smoke run
+    python benchmarks/np3o_benchmark.py --methods np3o --budget 0.008 --reuse docs/n_p3o_benchmark.json \
+        --prefix n_p3o_budget008 --threads 1 --jobs 2 --out docs   # an N-P3O variant against the same baselines
 """
 
 from __future__ import annotations
@@ -19,7 +21,6 @@ import argparse
 import json
 import os
 import sys
-import time
 
 import torch
 
@@ -35,6 +36,45 @@ def rounded(obj, digits: int = 5):
     if isinstance(obj, (list, tuple)):
         return [rounded(v, digits) for v in obj]
     return obj
+
+
+def _init_worker(threads: int) -> None:
+    if threads:
+        torch.set_num_threads(threads)
+
+
+def _run_job(job: dict) -> dict:
+    return run_one(**job)
+
+
+def _report(r: dict) -> None:
+    ev = r["eval"]
+    tail = r["curves"]["violation_rate"][-10:]
+    print(
+        f"{r['method']:9s} seed {r['seed']}: eval return {ev['episode_return']:7.2f}  "
+        f"violation rate {ev['violation_rate'] * 100:6.2f} %  "
+        f"train viol (last 10 it) {sum(tail) / len(tail) * 100:6.2f} %  ({r['train_time_s']:.0f} s)",
+        flush=True,
+    )
+
+
+def _reused_runs(args) -> list[dict]:
+    """Runs of the methods not trained here, from an earlier benchmark JSON with a matching config."""
+    with open(args.reuse) as f:
+        old = json.load(f)
+    cfg = old["config"]
+    for key in ("iterations", "num_envs", "penalty_weight", "device"):
+        if cfg[key] != getattr(args, key):
+            raise ValueError(f"config.{key} is {cfg[key]!r} there, {getattr(args, key)!r} here")
+    wanted = [m for m in METHODS if m not in args.methods]
+    picked = [r for r in old["runs"] if r["method"] in wanted and r["seed"] in args.seeds]
+    for m in wanted:
+        missing = set(args.seeds) - {r["seed"] for r in picked if r["method"] == m}
+        if missing:
+            raise ValueError(f"no {m} run for seeds {sorted(missing)}")
+    for r in picked:
+        r["reused_from"] = args.reuse
+    return picked
 
 
 def summarize(runs: list[dict], tail: int) -> dict:
@@ -108,48 +148,74 @@ def plot(runs: list[dict], out_dir: str, prefix: str) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--iterations", type=int, default=300)
+    parser.add_argument("--iterations", type=int, default=600)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--num-envs", type=int, default=256)
     parser.add_argument("--penalty-weight", type=float, default=1.0)
-    parser.add_argument("--kappa", type=float, default=None, help="override the task's kappa (constant schedule)")
+    parser.add_argument("--kappa", type=float, default=None, help="set the task's kappa_init = kappa_max (a fixed kappa with --kappa-schedule constant)")
     parser.add_argument("--cost-type", default=None, choices=("hinge", "indicator"), help="override the task's cost")
     parser.add_argument("--kappa-init", type=float, default=None, help="override the task's initial kappa")
     parser.add_argument("--kappa-growth", type=float, default=None, help="exponential kappa schedule for N-P3O")
     parser.add_argument("--budget", type=float, default=None, help="override the task's N-P3O budget d")
+    parser.add_argument("--kappa-schedule", default=None, choices=("constant", "exponential", "linear", "adaptive"),
+                        help="override the N-P3O kappa schedule of the benchmark train cfg")
+    parser.add_argument("--kappa-lr", type=float, default=None, help="N-P3O kappa_lr (adaptive schedule)")
+    parser.add_argument("--kappa-min", type=float, default=None, help="N-P3O kappa_min (adaptive schedule)")
+    parser.add_argument("--reuse", default=None, metavar="JSON",
+                        help="take the runs of the methods not in --methods (same seeds) from an earlier benchmark "
+                             "JSON with the same iterations, num_envs, penalty weight and device, instead of "
+                             "training them again (PPO and PPO + soft do not depend on any N-P3O option)")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="runs in parallel (processes; each uses --threads torch threads)")
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     parser.add_argument("--out", default="docs")
     parser.add_argument("--prefix", default="n_p3o")
     parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch default)")
     args = parser.parse_args(argv)
-    if args.iterations < 1 or args.num_envs < 1:
-        print("error: --iterations and --num-envs must be >= 1", file=sys.stderr)
+    if args.iterations < 1 or args.num_envs < 1 or args.jobs < 1:
+        print("error: --iterations, --num-envs and --jobs must be >= 1", file=sys.stderr)
         return 2
     if args.threads:
         torch.set_num_threads(args.threads)
     os.makedirs(args.out, exist_ok=True)
 
+    np3o_options = {k: v for k, v in (("kappa_schedule", args.kappa_schedule), ("kappa_lr", args.kappa_lr),
+                                       ("kappa_min", args.kappa_min)) if v is not None}
+    jobs = [
+        dict(method=method, seed=seed, iterations=args.iterations, num_envs=args.num_envs,
+             penalty_weight=args.penalty_weight, device=args.device, kappa=args.kappa, cost_type=args.cost_type,
+             budget=args.budget, kappa_init=args.kappa_init, kappa_growth=args.kappa_growth,
+             np3o_options=np3o_options or None)
+        for seed in args.seeds
+        for method in args.methods
+    ]
     runs = []
     try:
-        for seed in args.seeds:
-            for method in args.methods:
-                r = run_one(method, seed, args.iterations, args.num_envs, args.penalty_weight, args.device,
-                            kappa=args.kappa, cost_type=args.cost_type, budget=args.budget,
-                            kappa_init=args.kappa_init, kappa_growth=args.kappa_growth)
-                ev = r["eval"]
-                print(
-                    f"{method:9s} seed {seed}: eval return {ev['episode_return']:7.2f}  "
-                    f"violation rate {ev['violation_rate'] * 100:6.2f} %  "
-                    f"train viol (last 10 it) {sum(r['curves']['violation_rate'][-10:]) / 10 * 100:6.2f} %  "
-                    f"({r['train_time_s']:.0f} s)",
-                    flush=True,
-                )
+        if args.jobs > 1:
+            import multiprocessing as mp
+
+            with mp.get_context("spawn").Pool(args.jobs, initializer=_init_worker, initargs=(args.threads,)) as pool:
+                for r in pool.imap(_run_job, jobs):
+                    _report(r)
+                    runs.append(r)
+        else:
+            for job in jobs:
+                r = _run_job(job)
+                _report(r)
                 runs.append(r)
     except LeggedBadmintonError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
+    reused_from = None
+    if args.reuse:
+        try:
+            runs = _reused_runs(args) + runs
+        except (OSError, ValueError, KeyError) as exc:
+            print(f"error: --reuse {args.reuse}: {exc}", file=sys.stderr)
+            return 2
+        reused_from = args.reuse
     summary = summarize(runs, tail=min(10, args.iterations))
     result = {
         "config": {
@@ -162,9 +228,16 @@ def main(argv: list[str] | None = None) -> int:
             "budget_override": args.budget,
             "kappa_init_override": args.kappa_init,
             "kappa_growth": args.kappa_growth,
+            "np3o_options": np3o_options,
+            "jobs": args.jobs,
+            "reused_runs_from": reused_from,
+            "threads": args.threads,
             "device": args.device,
             "torch": torch.__version__,
             "train_cfg": {m: base_train_cfg(m) for m in args.methods},
+            "command": " ".join(
+                ["python", "benchmarks/np3o_benchmark.py", *(argv if argv is not None else sys.argv[1:])]
+            ),
         },
         "summary": summary,
         "runs": runs,

@@ -252,6 +252,47 @@ def test_kappa_schedules():
         make_runner(num_envs=4, steps=2, kappa_schedule="cosine")
 
 
+def test_adaptive_kappa_follows_the_cost_relative_to_the_budget():
+    terms = {
+        "a": ConstraintTermCfg(func=point_mass_speed, limit=0.3, kappa_init=0.5, kappa_max=2.0, budget=0.1),
+        "b": ConstraintTermCfg(func=point_mass_speed, limit=0.5, kappa_init=0.1, cost_type="indicator", budget=0.01),
+    }
+    alg = make_runner(num_envs=4, steps=2, terms=terms, kappa_schedule="adaptive", kappa_lr=0.2, kappa_min=0.05).alg
+    # Over budget raises kappa by kappa_lr per unit of relative excess, under budget lowers it.
+    alg.rollout_mean_cost = torch.tensor([0.15, 0.0])  # +50 % and -100 % of the budgets
+    alg._step_kappa()
+    torch.testing.assert_close(alg.kappa, torch.tensor([0.6, 0.05]))  # 0.1 - 0.2 clipped to kappa_min
+    # The relative excess is clipped to [-1, 1]: a rollout far over budget moves kappa by kappa_lr at most.
+    alg.rollout_mean_cost = torch.tensor([10.0, 0.005])  # +9900 %, -50 %
+    alg._step_kappa()
+    torch.testing.assert_close(alg.kappa, torch.tensor([0.8, 0.05]))
+    alg.rollout_mean_cost = torch.tensor([0.0, 0.03])  # -100 %, +200 %
+    alg._step_kappa()
+    torch.testing.assert_close(alg.kappa, torch.tensor([0.6, 0.25]))
+    alg.rollout_mean_cost = torch.tensor([1.0, 1.0])
+    for _ in range(10):
+        alg._step_kappa()
+    torch.testing.assert_close(alg.kappa, torch.tensor([2.0, 1.0]))  # capped at kappa_max
+    # In training the signal is the rollout's measured mean cost per step.
+    runner = make_runner(num_envs=16, steps=8, terms=terms, kappa_schedule="adaptive", kappa_lr=0.01)
+    obs = rollout(runner)
+    with torch.inference_mode():
+        runner.alg.compute_returns(obs)
+    costs = runner.alg.storage.costs  # no time-outs in 8 steps: raw costs
+    runner.alg.update()
+    torch.testing.assert_close(runner.alg.rollout_mean_cost, costs.mean((0, 1)))
+    excess = ((costs.mean((0, 1)) - torch.tensor([0.1, 0.01])) / torch.tensor([0.1, 0.01])).clamp(-1.0, 1.0)
+    expected = torch.minimum(torch.clamp(torch.tensor([0.5, 0.1]) + 0.01 * excess, 0.0), torch.tensor([2.0, 1.0]))
+    torch.testing.assert_close(runner.alg.kappa, expected)
+    assert (runner.alg.kappa - torch.tensor([0.5, 0.1])).abs().min() > 1e-4  # both kappas really moved
+    with pytest.raises(ConfigError, match="kappa_lr: expected a number > 0"):
+        make_runner(num_envs=4, steps=2, terms=terms, kappa_schedule="adaptive", kappa_lr=0.0)
+    with pytest.raises(ConfigError, match="kappa_min: expected 0 <= kappa_min <= every kappa_init"):
+        make_runner(num_envs=4, steps=2, terms=terms, kappa_schedule="adaptive", kappa_min=0.3)  # > 0.1
+    with pytest.raises(ConfigError, match="needs every budget > 0"):
+        make_runner(num_envs=4, steps=2, kappa_schedule="adaptive")  # two_constraints(): "speed" has budget 0
+
+
 def test_update_logs_constraint_stats_and_std_spread():
     runner = make_runner(num_envs=16, steps=8)
     alg = runner.alg

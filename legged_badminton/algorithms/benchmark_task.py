@@ -36,10 +36,11 @@ def point_mass_speed(env: "PointMassSpeedEnv") -> torch.Tensor:
 def default_constraints() -> dict[str, ConstraintTermCfg]:
     # Indicator cost: J_C is then the discounted violation probability and the budget (0.5 %) an allowed rate of
     # violating steps in the *stochastic* training rollouts. The limit binds (unconstrained PPO peaks at 2-3 m/s
-    # between targets) while a speed-capped controller still earns ~95 % of the unconstrained return.
+    # between targets) while a speed-capped controller (1.4 m/s) was reported to earn ~190, about PPO's return.
+    # kappa starts at 0.1 and the benchmark's adaptive schedule moves it inside [0, 3] (see base_train_cfg).
     return {
         "speed": ConstraintTermCfg(
-            func=point_mass_speed, limit=1.5, kappa_init=1.0, kappa_max=1.0, cost_type="indicator", budget=0.005
+            func=point_mass_speed, limit=1.5, kappa_init=0.1, kappa_max=3.0, cost_type="indicator", budget=0.005
         )
     }
 
@@ -223,7 +224,10 @@ def base_train_cfg(method: str, num_steps_per_env: int = 24) -> dict:
         "optimizer": "adamw",
     }
     if method == "np3o":
-        algorithm.update({"kappa_schedule": "constant", "cost_value_loss_coef": 1.0})
+        # Adaptive kappa: +-0.01 per iteration at most, up while the rollout's violation rate is over the budget.
+        algorithm.update(
+            {"kappa_schedule": "adaptive", "kappa_lr": 0.01, "kappa_min": 0.0, "cost_value_loss_coef": 1.0}
+        )
     return {
         "num_steps_per_env": num_steps_per_env,
         "save_interval": 10**9,
@@ -276,9 +280,11 @@ def run_one(
     budget: float | None = None,
     kappa_growth: float | None = None,
     kappa_init: float | None = None,
+    np3o_options: dict | None = None,
 ) -> dict:
     """Train ``method`` (one of METHODS) through rsl-rl's OnPolicyRunner; return per-iteration curves and a
-    deterministic evaluation (one full episode on every env)."""
+    deterministic evaluation (one full episode on every env). ``np3o_options`` are extra N-P3O keys of the
+    train cfg's ``algorithm`` section (e.g. ``{"kappa_schedule": "adaptive", "kappa_lr": 0.1}``)."""
     if method not in METHODS:
         raise ConfigError(f"benchmark method: expected one of {METHODS}, got {method!r}")
     torch.manual_seed(seed)
@@ -298,6 +304,8 @@ def run_one(
         train_cfg = base_train_cfg(method)
         if method == "np3o" and kappa_growth is not None:
             train_cfg["algorithm"].update({"kappa_schedule": "exponential", "kappa_growth": kappa_growth})
+        if method == "np3o" and np3o_options:
+            train_cfg["algorithm"].update(np3o_options)
         runner = OnPolicyRunner(env, train_cfg, log_dir=None, device=device)
     alg = runner.alg
 
@@ -313,7 +321,8 @@ def run_one(
 
     alg.update = recording_update
 
-    curves = {k: [] for k in ("episode_return", "violation_rate", "mean_cost", "kappa", "std_mean", "std_spread")}
+    curve_keys = ("episode_return", "violation_rate", "mean_cost", "kappa", "violation_term", "std_mean", "std_spread")
+    curves: dict[str, list[float]] = {k: [] for k in curve_keys}
     t0 = time.time()
     for it in range(iterations):
         runner.learn(1, init_at_random_ep_len=(it == 0))
@@ -322,6 +331,7 @@ def run_one(
         curves["violation_rate"].append(stats["violation_rate"][0])
         curves["mean_cost"].append(stats["mean_cost"][0])
         curves["kappa"].append(float(alg.kappa[0]) if method == "np3o" else 0.0)
+        curves["violation_term"].append(float(alg.cost_violation[0]) if method == "np3o" else 0.0)
         m, s = std_spread(alg.get_policy(), env.get_observations())
         curves["std_mean"].append(m)
         curves["std_spread"].append(s)

@@ -6,7 +6,9 @@ Per constraint i with per-step cost c_i >= 0, budget b_i (allowed average cost p
 * normalization over the rollout: ``mu_i = mean(A_Ci)``, ``sigma_i = std(A_Ci)``, ``Â_Ci = (A_Ci - mu_i) / sigma_i``;
 * normalized violation: ``viol_i = ((1 - gamma) J_Ci - b_i + mu_i) / sigma_i`` with ``J_Ci = mean(R_Ci)``;
 * clipped pessimistic cost surrogate: ``L_Ci = E[max(r Â_Ci, clip(r, 1-eps, 1+eps) Â_Ci)] + viol_i``;
-* loss = PPO loss + ``sum_i kappa_i relu(L_Ci)`` + ``cost_value_loss_coef`` * cost value loss.
+* loss = PPO loss + ``sum_i kappa_i relu(L_Ci)`` + ``cost_value_loss_coef`` * cost value loss;
+* kappa per update: ``constant``, ``exponential``, ``linear`` (fixed schedules up to ``kappa_max``) or ``adaptive``
+  (dual ascent on the rollout's mean cost vs the budget, see ``_step_kappa``).
 
 Use it with the plain ``rsl_rl.runners.OnPolicyRunner``: select it with
 ``train_cfg["algorithm"]["class_name"] = "legged_badminton.algorithms.n_p3o:NP3O"``. No runner subclass is needed:
@@ -37,7 +39,7 @@ from legged_badminton.algorithms.constraints import ConstraintManager
 from legged_badminton.algorithms.cost_storage import CostRolloutStorage
 from legged_badminton.errors import ConfigError, InputError
 
-KAPPA_SCHEDULES = ("constant", "exponential", "linear")
+KAPPA_SCHEDULES = ("constant", "exponential", "linear", "adaptive")
 
 
 class NP3O(PPO):
@@ -56,6 +58,8 @@ class NP3O(PPO):
         kappa_schedule: str = "exponential",
         kappa_growth: float = 1.0004,
         kappa_ramp_iterations: int = 1000,
+        kappa_lr: float = 0.01,
+        kappa_min: float = 0.0,
         cost_value_loss_coef: float = 1.0,
         cost_adv_eps: float = 1e-8,
         entropy_coef_decay: float = 1.0,
@@ -73,6 +77,19 @@ class NP3O(PPO):
             raise ConfigError(f"algorithm.kappa_growth: expected >= 1.0, got {kappa_growth}")
         if kappa_schedule == "linear" and not kappa_ramp_iterations >= 1:
             raise ConfigError(f"algorithm.kappa_ramp_iterations: expected >= 1, got {kappa_ramp_iterations}")
+        if kappa_schedule == "adaptive":
+            if not (isinstance(kappa_lr, (int, float)) and kappa_lr > 0):
+                raise ConfigError(f"algorithm.kappa_lr: expected a number > 0, got {kappa_lr!r}")
+            if min(budgets) <= 0.0:
+                raise ConfigError(
+                    f"algorithm.kappa_schedule 'adaptive' adapts kappa to the cost relative to the budget and needs "
+                    f"every budget > 0, got {list(budgets)} (with budget 0 use 'exponential' or 'constant')"
+                )
+            if not (isinstance(kappa_min, (int, float)) and 0.0 <= kappa_min <= min(kappa_init)):
+                raise ConfigError(
+                    f"algorithm.kappa_min: expected 0 <= kappa_min <= every kappa_init ({list(kappa_init)}), "
+                    f"got {kappa_min!r}"
+                )
         if ppo_kwargs.get("rnd_cfg") or ppo_kwargs.get("symmetry_cfg"):
             raise ConfigError("NP3O: rnd_cfg and symmetry_cfg are not supported (costs are not augmented)")
         if actor.is_recurrent or critic.is_recurrent or cost_critic.is_recurrent:
@@ -98,6 +115,10 @@ class NP3O(PPO):
         self.kappa_schedule = kappa_schedule
         self.kappa_growth = float(kappa_growth)
         self.kappa_ramp_iterations = int(kappa_ramp_iterations)
+        self.kappa_lr = float(kappa_lr)
+        self.kappa_min = float(kappa_min)
+        self.rollout_mean_cost = torch.zeros(k, device=self.device)
+        """Mean raw cost per step of the last rollout (all ranks), the signal of the adaptive kappa schedule."""
         self.cost_value_loss_coef = cost_value_loss_coef
         self.cost_adv_eps = cost_adv_eps
         self.entropy_coef_decay = entropy_coef_decay
@@ -304,7 +325,16 @@ class NP3O(PPO):
 
     def _constraint_stats(self, mean_loss_c: torch.Tensor) -> dict[str, float]:
         """Per-constraint numbers of this rollout (logged as Loss/<name>/<stat>); resets the accumulators."""
+        if self.is_multi_gpu:
+            # kappa must stay identical on every rank: pool the cost statistics before they feed the schedule.
+            pooled = torch.cat((self._stat_cost_sum, self._stat_violations, self._stat_samples.view(1)))
+            torch.distributed.all_reduce(pooled, op=torch.distributed.ReduceOp.SUM)
+            k = self.num_constraints
+            self._stat_cost_sum.copy_(pooled[:k])
+            self._stat_violations.copy_(pooled[k : 2 * k])
+            self._stat_samples.copy_(pooled[2 * k])
         samples = self._stat_samples.clamp_min(1.0)
+        self.rollout_mean_cost = self._stat_cost_sum / samples
         stats = {
             "kappa": self.kappa,
             "violation_rate": self._stat_violations / samples,
@@ -335,6 +365,16 @@ class NP3O(PPO):
         elif self.kappa_schedule == "linear":
             frac = min(1.0, (self.num_updates + 1) / self.kappa_ramp_iterations)
             self.kappa = self.kappa_init + (self.kappa_max - self.kappa_init) * frac
+        elif self.kappa_schedule == "adaptive":
+            # Dual (Lagrange-multiplier) ascent on the constraint, measured on the rollout: kappa_i grows while the
+            # mean cost per step is over budget_i and shrinks while it is under. The error is the relative excess
+            # (mean_cost - budget) / budget, clipped to [-1, 1]: unit-free, and one rollout far over budget (rare
+            # events, the first random policy) moves kappa by at most kappa_lr, so kappa ramps up from kappa_init
+            # at most as fast as a linear schedule and keeps rising past it until the budget holds.
+            # The penalty itself stays N-P3O's normalized clipped surrogate; kappa stays in [kappa_min, kappa_max].
+            excess = ((self.rollout_mean_cost - self.budgets) / self.budgets).clamp(-1.0, 1.0)
+            self.kappa = torch.clamp(self.kappa + self.kappa_lr * excess, min=self.kappa_min)
+            self.kappa = torch.minimum(self.kappa, self.kappa_max)
         # "constant": kappa stays at kappa_init
 
     # ------------------------------------------------------------------------------------------------------------
@@ -412,7 +452,8 @@ class NP3O(PPO):
         """Build actor, critic, cost critic, cost storage and NP3O from the train cfg and ``env.constraint_manager``.
 
         N-P3O keys in ``cfg["algorithm"]``: ``constraints`` (names to enforce, default all of the env's),
-        ``kappa_schedule``, ``kappa_growth``, ``kappa_ramp_iterations``, ``cost_value_loss_coef``, ``cost_adv_eps``,
+        ``kappa_schedule``, ``kappa_growth``, ``kappa_ramp_iterations``, ``kappa_lr``, ``kappa_min``,
+        ``cost_value_loss_coef``, ``cost_adv_eps``,
         ``entropy_coef_decay``. ``cfg["cost_critic"]`` (optional) configures the cost critic model like
         ``cfg["critic"]`` (default: the critic's config); it reads the ``cost_critic`` obs set, default the critic's.
         """
