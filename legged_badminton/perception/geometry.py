@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import torch
 
+from legged_badminton.utils.math import quat_mul  # noqa: F401  (one quaternion product for the package)
+
 from legged_badminton.perception.errors import PoseError
 
 # A quaternion whose norm is further than this from 1 is rejected rather than silently normalised: it usually means
@@ -72,18 +74,6 @@ def matrix_to_quat(rot: torch.Tensor) -> torch.Tensor:
     q = torch.gather(cands, -2, best[..., None, None].expand(*best.shape, 1, 4)).squeeze(-2)
     q = q / torch.linalg.vector_norm(q, dim=-1, keepdim=True)
     return torch.where(q[..., 3:4] < 0, -q, q)
-
-
-def quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Hamilton product a*b of xyzw quaternions (rotation b first, then a)."""
-    ax, ay, az, aw = a.unbind(-1)
-    bx, by, bz, bw = b.unbind(-1)
-    return torch.stack([
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-        aw * bw - ax * bx - ay * by - az * bz,
-    ], dim=-1)
 
 
 def quat_from_axis_angle(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:

@@ -15,8 +15,8 @@ import torch
 
 from legged_badminton.envs.anymal_reach.reach_env import ReachEnv
 from legged_badminton.perception import CameraConfig, SimulatedPerception, TrajectoryPool, TrajectoryPoolConfig
-from legged_badminton.perception.geometry import matrix_to_quat, quat_mul
-from legged_badminton.utils.math import quat_rotate_inv, yaw_from_quat
+from legged_badminton.perception.geometry import matrix_to_quat
+from legged_badminton.utils.math import quat_mul, quat_rotate_inv, yaw_from_quat
 
 # optical frame (x right, y down, z forward) expressed in the robot's camera-site frame (x forward, y left, z up)
 _SITE_TO_OPTICAL = torch.tensor([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
