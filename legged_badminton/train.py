@@ -26,7 +26,12 @@ def main(argv=None):
     if resume_path is not None:
         print(f"[train] resuming from {resume_path}")
         runner.load(str(resume_path))
-    runner.learn(num_learning_iterations=train_cfg.max_iterations, init_at_random_ep_len=True)
+    try:
+        runner.learn(num_learning_iterations=train_cfg.max_iterations, init_at_random_ep_len=True)
+    except KeyboardInterrupt:  # Ctrl-C or `timeout --signal=INT`: keep the iterations done since the last save
+        path = log_dir / f"model_{runner.current_learning_iteration}.pt"
+        runner.save(str(path))
+        print(f"[train] interrupted: saved {path}")
     print(f"[train] logs and checkpoints in {log_dir}")
     return log_dir
 
