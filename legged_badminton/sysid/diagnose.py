@@ -19,6 +19,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,6 +58,10 @@ class Data:
     sh: int
     el: int
     replays: dict = field(default_factory=dict)
+    # effects already accepted, for the equation error of a second-effect screen (see ``given``)
+    extra_mass: float = 0.0
+    half_width: np.ndarray | None = None
+    delay: np.ndarray | None = None
 
     @property
     def dt(self):
@@ -122,8 +127,8 @@ def nominal_drive(data: Data, q_cmd: np.ndarray | None = None, qd: np.ndarray | 
                   qd_cmd: np.ndarray | None = None, **kw) -> np.ndarray:
     """Nominal drive torque from the measured state (keyword overrides: ratio, limit, half_width)."""
     nom = data.nominal
-    args = dict(ratio=nom.ratio, limit=nom.limit if np.all(np.isfinite(nom.limit)) else None,
-                sat=nom.sat, omega_lim=nom.omega_lim)
+    args = dict(ratio=nom.ratio, limit=nom.limit if np.any(np.isfinite(nom.limit)) else None,
+                sat=nom.sat, omega_lim=nom.omega_lim, half_width=data.half_width)
     args.update(kw)
     return fx.drive_torque(data.q, data.qd if qd is None else qd, data.rec.q_cmd if q_cmd is None else q_cmd,
                            data.qd_cmd if qd_cmd is None else qd_cmd, data.kp,
@@ -146,7 +151,100 @@ def _central(q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return qd, qdd
 
 
-def screen(data: Data) -> dict:
+def equation_error(data: Data) -> dict:
+    """The filtered torque residual r = tau_drive_nominal - ID(q, qd, qdd) on the measured trajectory and the
+    pieces the signatures reuse (see ``screen``)."""
+    spec, nom = data.spec, data.nominal
+    dt = data.dt
+    v, acc = _central(data.q, dt)
+    # zero-phase 4th-order Butterworth low-pass (forward-backward): the second difference of q carries
+    # blue encoder noise that a short smoother leaves in; the same filter goes on every column
+    bb, aa = butter(2, min(SCREEN_CUTOFF * 2 * dt, 0.9))
+    sm = lambda a: filtfilt(bb, aa, a, axis=0, padlen=min(3 * max(len(aa), len(bb)) * 10, len(a) - 1))  # noqa: E731
+    qc = data.rec.q_cmd
+    if data.delay is not None and np.any(data.delay > 0):
+        qc = np.stack([_delayed(data, qc[:, j], data.delay[j]) for j in range(qc.shape[1])], axis=1)
+    qc_prev = np.concatenate([qc[:1], qc[:-1]])
+    qdc = data.qd_cmd
+    qdc_prev = np.concatenate([qdc[:1], qdc[:-1]])
+
+    def drive(q_cmd=None, q_cmd_prev=None, **kw):
+        a = nominal_drive(data, q_cmd=qc if q_cmd is None else q_cmd, qd=v, **kw)
+        b = nominal_drive(data, q_cmd=qc_prev if q_cmd_prev is None else q_cmd_prev, qd=v, qd_cmd=qdc_prev, **kw)
+        return 0.5 * (a + b)
+
+    tau0 = drive()
+    idyn = inverse_dynamics(spec, nom, data.q, v, acc, extra_mass=data.extra_mass)
+    r = sm(tau0 - idyn)
+    return {"v": v, "acc": acc, "sm": sm, "qc": qc, "qc_prev": qc_prev, "qdc": qdc, "qdc_prev": qdc_prev,
+            "drive": drive, "tau0": tau0, "idyn": idyn, "r": r}
+
+
+def given(data: Data, params: dict) -> Data:
+    """The data as seen by a model that already contains the accepted effects ``params`` ({effect: {param:
+    value}}): the equation error of this copy is the residual those effects leave, so a second effect is
+    screened on what the first one does not explain (forward selection). Used for the screen only."""
+    nom = data.nominal
+    p = {k: np.asarray(v, float) for e in params.values() for k, v in e.items()}
+    J = len(data.spec.joint_names)
+    z = np.zeros(J)
+    nom2 = dataclasses.replace(
+        nom, friction=nom.friction + p.get("friction", z), damping=nom.damping + p.get("damping", z),
+        armature=nom.armature + p.get("armature", z), limit=np.minimum(nom.limit, p.get("limit", np.inf)),
+        ratio=float(p["ratio"]) if "ratio" in p else nom.ratio)
+    return dataclasses.replace(
+        data, nominal=nom2, kp=data.kp * p.get("kp_scale", 1.0), kd=data.kd * p.get("kd_scale", 1.0),
+        q=data.q - p.get("offset", z), extra_mass=data.extra_mass + float(p.get("mass", 0.0)),
+        half_width=0.5 * p["width"] if "width" in p else data.half_width,
+        delay=p["delay"] if "delay" in p else data.delay, replays={})
+
+
+def balanced_split(data: Data, ee: dict, share: float = 1.0 / 3.0, n_random: int = 20000) -> np.ndarray:
+    """Held-out mask (T,) of whole segments, chosen so that train and held-out both contain the conditions
+    where the mismatch acts.
+
+    A missing effect often acts only in some experiments (a torque limit reached only in fast multisines,
+    backlash only where the load reverses). A fixed "every third segment" rule can put all of them on one
+    side: then the fit never sees the effect, or the held-out test never does. Here the held-out segments
+    are chosen (exhaustively for <= 16 segments, else by random search) so that, per joint, about ``share``
+    of the nominal equation-error residual power, and about ``share`` of the samples, are held out; joints
+    are weighted by their residual power relative to their drive-torque power (where the mismatch is). The
+    choice uses only the nominal's residual, never a hypothesis, and the held-out segments stay unseen by
+    every fit. Without a clear residual (null data) it degrades to a sample-balanced split."""
+    seg = data.seg
+    ids, inv = np.unique(seg, return_inverse=True)
+    G = len(ids)
+    r, sm = ee["r"], ee["sm"]
+    P = np.zeros((G, r.shape[1]))
+    np.add.at(P, inv, r**2)
+    n = np.bincount(inv, minlength=G).astype(float)
+    rel = np.sum(r**2, axis=0) / (np.sum(sm(ee["tau0"]) ** 2, axis=0) + 1e-12)
+    w = rel / (np.sum(rel) + 1e-30)
+    Pn = P / (P.sum(axis=0) + 1e-30)
+    nn = n / n.sum()
+    if G <= 16:
+        masks = ((np.arange(1, 2**G - 1)[:, None] >> np.arange(G)[None, :]) & 1).astype(bool)
+    else:
+        rng = np.random.default_rng(0)
+        masks = rng.uniform(size=(n_random, G)) < share
+    default = np.zeros(G, bool)
+    default[1::3] = True
+    masks = np.concatenate([default[None], masks])
+    hs = masks @ nn  # held-out sample share
+    ok = (hs > 0.5 * share) & (hs < 1.5 * share) & (masks.sum(1) >= 1) & ((~masks).sum(1) >= 2)
+    # a held-out part needs at least one evaluation window, the training part a few
+    ok &= masks[:, ids != ids[0]].any(axis=1) | (G < 3)
+    if not ok.any():
+        return np.isin(seg, ids[default])
+    hr = masks.astype(float) @ Pn  # (M, J) held-out share of each joint's residual power
+    cost = np.sum(w[None] * (hr - share) ** 2, axis=1) + 0.5 * (hs - share) ** 2
+    cost = np.where(ok, cost, np.inf)
+    cost[0] -= 1e-12  # ties: the interleaved default
+    best = masks[int(np.argmin(cost))]
+    return np.isin(seg, ids[best])
+
+
+def screen(data: Data, ee: dict | None = None) -> dict:
     """Per effect and joint: held-out share of the torque residual its signature explains, and the
     training-segment parameter estimate (seed for the output-error fit).
 
@@ -158,25 +256,9 @@ def screen(data: Data) -> dict:
     regressor column alike (no column is filtered twice, none differently)."""
     spec, nom = data.spec, data.nominal
     J = len(spec.joint_names)
-    dt = data.dt
-    v, acc = _central(data.q, dt)
-    # zero-phase 4th-order Butterworth low-pass (forward-backward): the second difference of q carries
-    # blue encoder noise that a short smoother leaves in; the same filter goes on every column
-    bb, aa = butter(2, min(SCREEN_CUTOFF * 2 * dt, 0.9))
-    sm = lambda a: filtfilt(bb, aa, a, axis=0, padlen=min(3 * max(len(aa), len(bb)) * 10, len(a) - 1))  # noqa: E731
-    qc = data.rec.q_cmd
-    qc_prev = np.concatenate([qc[:1], qc[:-1]])
-    qdc = data.qd_cmd
-    qdc_prev = np.concatenate([qdc[:1], qdc[:-1]])
-
-    def drive(q_cmd=None, q_cmd_prev=None, **kw):
-        a = nominal_drive(data, q_cmd=qc if q_cmd is None else q_cmd, qd=v, **kw)
-        b = nominal_drive(data, q_cmd=qc_prev if q_cmd_prev is None else q_cmd_prev, qd=v, qd_cmd=qdc_prev, **kw)
-        return 0.5 * (a + b)
-
-    tau0 = drive()
-    idyn = inverse_dynamics(spec, nom, data.q, v, acc)
-    r = sm(tau0 - idyn)
+    ee = equation_error(data) if ee is None else ee
+    v, acc, sm, r, tau0, idyn, drive = (ee[k] for k in ("v", "acc", "sm", "r", "tau0", "idyn", "drive"))
+    qc, qc_prev, qdc, qdc_prev = ee["qc"], ee["qc_prev"], ee["qdc"], ee["qdc_prev"]
     tr, ho = ~data.heldout, data.heldout
     sse0_tr = np.sum(r[tr] ** 2, axis=0) + 1e-12
     sse0_ho = np.sum(r[ho] ** 2, axis=0) + 1e-12
@@ -225,7 +307,9 @@ def screen(data: Data) -> dict:
     s, val = profile(lambda w: tau0 - drive(half_width=w / 2), wgrid)
     out["backlash"] = {"share": s, "seed": {"width": val}}
     tmax = np.percentile(np.abs(tau0), 99.5, axis=0)
-    fr = np.linspace(0.3, 1.0, 15)
+    # log grid: where the real drive saturated, its tracking error (and so the nominal PD torque computed on the
+    # measured trajectory) grew, so the limit can be a small fraction of the torques seen in the log
+    fr = np.geomspace(0.005, 1.0, 36)
     s, val = profile(lambda f: tau0 - drive(limit=np.minimum(f * tmax, np.where(
         np.isfinite(nom.limit), nom.limit, np.inf))), fr)
     out["torque_limit"] = {"share": s, "seed": {"limit": val * tmax}}
@@ -235,7 +319,7 @@ def screen(data: Data) -> dict:
         mask = np.zeros(J, bool)
         mask[[data.sh, data.el]] = True
         out["belt_coupling"] = {"share": np.where(mask, s, 0.0), "seed": {"ratio": float(val)}}
-    colm = sm(inverse_dynamics(spec, nom, data.q, v, acc, extra_mass=1.0) - idyn)
+    colm = sm(inverse_dynamics(spec, nom, data.q, v, acc, extra_mass=data.extra_mass + 1.0) - idyn)
     a = np.sum(np.sum(colm[tr] * r[tr], axis=0) / sse0_tr) / max(np.sum(np.sum(colm[tr] ** 2, axis=0) / sse0_tr), 1e-12)
     share = 1 - np.sum((r[ho] - a * colm[ho]) ** 2, axis=0) / sse0_ho
     out["payload_mass"] = {"share": share, "seed": {"mass": float(np.clip(a, 0, 5))}}
@@ -313,28 +397,40 @@ def window_errors(data: Data, sim_q: np.ndarray, starts: np.ndarray) -> np.ndarr
 LOG2 = float(np.log(2.0))
 
 
-def evidence(err_base: np.ndarray, err_hyp: np.ndarray, floor_w: np.ndarray, level: float = 0.95) -> dict:
+def evidence(err_base: np.ndarray, err_hyp: np.ndarray, floor_w: np.ndarray, q_base: np.ndarray | None = None,
+             q_hyp: np.ndarray | None = None) -> dict:
     """Held-out evidence that a hypothesis improves on a base model beyond what numerics could explain.
 
     err_* (W, J): per held-out window and joint mean squared output error; floor_w (W, J): the base model's
-    numerical floor (squared time-step error) per window and joint. Per window, with pooled (all-joint)
-    MSEs e_b, e_h and floor f, the statistic is d_w = log((e_b + f) / (e_h + f)). A term that is not
-    physically present can at best absorb the numerical error (e_h >= e_b - f), and then d_w <= log 2 in
-    every window. Accepted when the one-sided ``level`` lower confidence bound of mean(d_w) (Student t over
-    held-out windows: the margin comes from window-to-window variability) exceeds log 2, the pooled gain
-    exceeds the pooled floor and the overall held-out RMSE improves."""
+    numerical floor (squared time-step error) per window and joint. A term that is not physically present
+    can at best absorb the numerical error of each window, e_h >= e_b - f, so for *any* set of windows the
+    pooled ratio sum(e_b + f) / sum(e_h + f) <= 2. The statistic is that pooled log-ratio over the held-out
+    windows where the hypothesis predicts something different from the base (mean squared difference of
+    the two replays above the window's floor; chosen from the two predictions alone, never from the
+    measurement: an effect that acts only in some conditions, e.g. a torque limit in fast moves, says
+    nothing about the windows where it is inactive, and they would only dilute the ratio). Its lower bound
+    is the smallest pooled log-ratio with any one informative window left out (the improvement may not rest
+    on one window). Accepted when that bound exceeds log 2, the pooled gain exceeds the pooled floor and
+    the overall held-out RMSE improves. Without the replays (q_*), every window counts."""
     eb, eh = err_base.mean(axis=1), err_hyp.mean(axis=1)
     f = floor_w.mean(axis=1)
-    d = np.log((eb + f + 1e-30) / (eh + f + 1e-30))
-    n = len(d)
-    mean = float(d.mean())
-    se = float(d.std(ddof=1) / np.sqrt(n)) if n > 1 else np.inf
-    tc = float(student_t.ppf(level, n - 1)) if n > 1 else np.inf
-    lcb = mean - tc * se
+    if q_base is not None and q_hyp is not None:
+        diff = np.mean((q_hyp - q_base) ** 2, axis=(1, 2))
+        inf_ = diff > f
+    else:
+        inf_ = np.ones(len(eb), bool)
+    n = int(inf_.sum())
+    num, den = eb[inf_] + f[inf_], eh[inf_] + f[inf_]
+    pooled = float(np.log((num.sum() + 1e-30) / (den.sum() + 1e-30))) if n else 0.0
+    if n >= 2:
+        loo = np.log((num.sum() - num + 1e-30) / (den.sum() - den + 1e-30))
+        lcb = float(loo.min())
+    else:
+        lcb = -np.inf
     base_mse = float(eb.mean())
     gain = float((eb - eh).mean())
-    return {"gain": gain, "floor": float(f.mean()), "log_ratio": mean, "log_ratio_lcb": float(lcb),
-            "threshold": LOG2, "windows": n, "share": gain / base_mse if base_mse > 0 else 0.0,
+    return {"gain": gain, "floor": float(f.mean()), "log_ratio": pooled, "log_ratio_lcb": lcb,
+            "threshold": LOG2, "windows": n, "windows_total": len(eb), "share": gain / base_mse if base_mse > 0 else 0.0,
             "rmse_base": float(np.sqrt(base_mse)), "rmse_hyp": float(np.sqrt(eh.mean())),
             "passed": bool(lcb > LOG2 and gain > f.mean() and eh.mean() < eb.mean())}
 
@@ -376,7 +472,9 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
     data = prepare(rec, spec, nominal)
     J = len(spec.joint_names)
     log("screening (equation error)")
-    scr = screen(data)
+    ee = equation_error(data)
+    data.heldout = balanced_split(data, ee)
+    scr = screen(data, ee)
     present = set(nominal.present)
     ranked = sorted((n for n in fx.EFFECTS), key=lambda n: -scr["effects"][n]["score"])
     cands = [n for n in ranked if scr["effects"][n]["score"] > SCREEN_MIN
@@ -411,15 +509,17 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
     idx_fit = fit_starts[:, None] + 1 + np.arange(n_fit)[None, :]
     real_fit = data.q[idx_fit]  # (W, n, J)
 
-    def hyp(effs: list[str], seed_from: dict | None = None) -> Hypothesis:
-        h = Hypothesis({e: (scr["effects"][e]["joints"] if fx.LIB[e].per_joint else []) for e in effs}, J)
+    def hyp(effs: list[str], seed_from: dict | None = None, screens: dict | None = None) -> Hypothesis:
+        sc = {e: (screens or {}).get(e, scr)["effects"][e] for e in effs}  # which screen proposed the effect
+        h = Hypothesis({e: (sc[e]["joints"] if fx.LIB[e].per_joint else []) for e in effs}, J)
         for e in effs:
-            h.seed[e] = dict(scr["effects"][e]["seed"])
+            h.seed[e] = dict(sc[e]["seed"])
         if "torque_limit" in effs:
-            # a limit is searched (log axis) between 2 % and 120 % of the largest drive torque the nominal PD
+            # a limit is searched (log axis) between 0.5 % and 120 % of the largest drive torque the nominal PD
             # would apply along the measured trajectory (that torque is inflated where the real drive saturated)
             for j in h.effects["torque_limit"]:
-                h.joint_bounds[("torque_limit", "limit", j)] = (0.02 * scr["tau_max"][j], 1.2 * scr["tau_max"][j])
+                h.joint_bounds[("torque_limit", "limit", j)] = (max(0.005 * scr["tau_max"][j], 1e-3),
+                                                                1.2 * scr["tau_max"][j])
         if seed_from:
             h.seed.update(seed_from)
         return h
@@ -472,7 +572,7 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
         fits[k]["err"] = {"heldout": evals["heldout"][i]}
         fits[k]["q_heldout"] = evals["q_heldout"][i]
         fits[k]["score"] = oe_score(fits[k]["err"]["heldout"], base_err["heldout"])
-        fits[k]["evidence"] = evidence(base_err["heldout"], fits[k]["err"]["heldout"], floor_w)
+        fits[k]["evidence"] = evidence(base_err["heldout"], fits[k]["err"]["heldout"], floor_w, q_h, fits[k]["q_heldout"])
         log(f"  {k}: held-out RMSE {fits[k]['evidence']['rmse_base']:.2e} -> {fits[k]['evidence']['rmse_hyp']:.2e}, "
             f"log-ratio LCB {fits[k]['evidence']['log_ratio_lcb']:.2f} vs log 2: "
             f"{'pass' if fits[k]['evidence']['passed'] else 'fail'}")
@@ -488,36 +588,65 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
         if ties:
             log(f"  {ties[0]} is indistinguishable from {selected_label} on held-out data with fewer parameters")
             selected_label = min(ties, key=lambda k: (n_par(k), -fits[k]["evidence"]["gain"]))
-    if selected_label:
-        # a second effect can only be significant if the single fit leaves held-out error clearly above
-        # the numerical floor (95 % lower bound of its pooled held-out MSE)
-        e1 = fits[selected_label]["err"]["heldout"].mean(axis=1)
+    # second effect (forward selection with backward check): a pair is fitted when the best single leaves
+    # held-out error clearly above the numerical floor (95 % lower bound of its pooled held-out MSE), or, when no
+    # single passes, when the nominal's error is clearly above it (two effects that each explain part of the
+    # error can each fail alone). A pair is selected only if it passes the held-out test against the nominal,
+    # against each of its own single fits (both effects are needed) and against the selected single.
+    def mse_lcb(err):
+        e1 = err.mean(axis=1)
         nw = len(e1)
-        left_lcb = e1.mean() - (student_t.ppf(0.95, nw - 1) * e1.std(ddof=1) / np.sqrt(nw) if nw > 1 else np.inf)
-        rest = [k for k in order if k != selected_label and fits[k]["evidence"]["gain"] > 0][:2] \
-            if left_lcb > floor else []
-        if not rest:
-            log(f"single fit leaves held-out MSE {e1.mean():.2e} (LCB {left_lcb:.2e}) vs floor {floor:.2e}: no pair fit")
-        if rest:
-            # pairs of the best single with each runner-up, and of the two runners-up (two effects that each
-            # explain part of the error can lose, one by one, to a flexible single that mimics both)
-            combos = [(selected_label, k) for k in rest] + ([tuple(rest)] if len(rest) == 2 else [])
-            pairs = [hyp(list(c), seed_from={e: fits[e]["params"][e] for e in c}) for c in combos]
-            log(f"fitting pairs {[h.label() for h in pairs]}")
-            res = fit(pairs)
-            pe = evaluate([r["params"] for r in res])
-            for i, (h, r) in enumerate(zip(pairs, res)):
-                err = {"heldout": pe["heldout"][i]}
-                r["q_heldout"] = pe["q_heldout"][i]
-                ev_single = evidence(fits[selected_label]["err"]["heldout"], err["heldout"], floor_w)
-                fits[h.label()] = {"hyp": h, **r, "err": err, "score": oe_score(err["heldout"], base_err["heldout"]),
-                                   "evidence": evidence(base_err["heldout"], err["heldout"], floor_w),
-                                   "evidence_over_single": ev_single}
-                log(f"  {h.label()}: over {selected_label} log-ratio LCB {ev_single['log_ratio_lcb']:.2f} vs log 2: "
-                    f"{'pass' if ev_single['passed'] else 'fail'}")
-            ok = [h.label() for h in pairs if fits[h.label()]["evidence_over_single"]["passed"]]
-            if ok:
-                selected_label = max(ok, key=lambda k: fits[k]["evidence_over_single"]["gain"])
+        return e1.mean() - (student_t.ppf(0.95, nw - 1) * e1.std(ddof=1) / np.sqrt(nw) if nw > 1 else np.inf)
+
+    ref = selected_label
+    left_lcb = mse_lcb(fits[ref]["err"]["heldout"] if ref else base_err["heldout"])
+    useful = [k for k in order if fits[k]["evidence"]["gain"] > 0]
+    combos, screens = [], {}
+    if left_lcb <= floor or not useful:
+        log(f"{ref or 'nominal'} leaves held-out MSE LCB {left_lcb:.2e} vs floor {floor:.2e}: no pair fit")
+    else:
+        # anchor: the selected single, else the single with the largest held-out gain. The second effect is
+        # screened again on the equation error the anchor leaves (forward selection), and the fitted
+        # runners-up are kept (two effects that each explain part of the error can lose, one by one, to a
+        # flexible single that mimics both)
+        anchor = ref or useful[0]
+        scr2 = screen(given(data, fits[anchor]["params"]))
+        second = [n for n in sorted(fx.EFFECTS, key=lambda n: -scr2["effects"][n]["score"])
+                  if n != anchor and scr2["effects"][n]["score"] > SCREEN_MIN
+                  and (fx.LIB[n].per_joint is False or scr2["effects"][n]["joints"])][:2]
+        log(f"screen of what {anchor} leaves: {[(n, round(scr2['effects'][n]['score'], 4)) for n in second]}")
+        screens = {n: scr2 for n in second if n not in fits}
+        rest = [k for k in useful if k != anchor][:2]
+        combos = [(anchor, k) for k in dict.fromkeys(second + rest)]
+        if len(rest) == 2:
+            combos.append(tuple(rest))
+        combos = combos[:3]
+    if combos:
+        pairs = [hyp(list(c), seed_from={e: fits[e]["params"][e] for e in c if e in fits}, screens=screens)
+                 for c in combos]
+        log(f"fitting pairs {[h.label() for h in pairs]}")
+        res = fit(pairs)
+        pe = evaluate([r["params"] for r in res])
+        for i, (h, r) in enumerate(zip(pairs, res)):
+            err = {"heldout": pe["heldout"][i]}
+            r["q_heldout"] = pe["q_heldout"][i]
+            rivals = [k for k in dict.fromkeys([*combos[i], *([ref] if ref else [])]) if k in fits]
+            over = {k: evidence(fits[k]["err"]["heldout"], err["heldout"], floor_w, fits[k]["q_heldout"],
+                                r["q_heldout"]) for k in rivals}
+            ev_base = evidence(base_err["heldout"], err["heldout"], floor_w, q_h, r["q_heldout"])
+            worst = min(over, key=lambda k: over[k]["log_ratio_lcb"])
+            fits[h.label()] = {"hyp": h, **r, "err": err, "score": oe_score(err["heldout"], base_err["heldout"]),
+                               "evidence": ev_base, "evidence_over_single": over[worst], "over": over,
+                               "pair_passed": ev_base["passed"] and all(o["passed"] for o in over.values())}
+            log(f"  {h.label()}: over nominal LCB {ev_base['log_ratio_lcb']:.2f}, over "
+                + ", ".join(f"{k} {o['log_ratio_lcb']:.2f}" for k, o in over.items())
+                + f" vs log 2: {'pass' if fits[h.label()]['pair_passed'] else 'fail'}")
+        ok = sorted((h.label() for h in pairs if fits[h.label()]["pair_passed"]), key=lambda k: -fits[k]["evidence"]["gain"])
+        if ok:
+            best = ok[0]
+            n_par = lambda k: len(fits[k]["hyp"].coords())  # noqa: E731
+            ties = [k for k in ok[1:] if n_par(k) < n_par(best) and _indistinguishable(fits, k, best, floor_w)[0]]
+            selected_label = min(ties, key=lambda k: (n_par(k), -fits[k]["evidence"]["gain"])) if ties else best
     # hypotheses: every effect, ranked by held-out evidence where fitted, else by the screen
     hyps_out = []
     for n in fx.EFFECTS:
@@ -543,8 +672,11 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
                     params[p] = {spec.joint_names[j]: {"value": float(v[j]), "std": float(std[j])} for j in joints}
                 else:
                     params[p] = {"value": float(v), "std": float(std)}
-            item = {"effect": eff, "joints": jn, "params": params, "evidence": f.get("evidence_over_single", f["evidence"])
-                    if eff != selected_label.split("+")[0] else fits[eff]["evidence"]}
+            # evidence: a single's own test; for the second of a pair (or both, when no single passed alone)
+            # the pair's test against the single fits
+            single_ok = eff == ref and fits[eff]["evidence"]["passed"]
+            item = {"effect": eff, "joints": jn, "params": params,
+                    "evidence": fits[eff]["evidence"] if single_ok else f.get("evidence_over_single", f["evidence"])}
             # an effect the nominal already has is not missing: its parameter was off (reported separately)
             (retuned if eff in present else selected).append(item)
     confounds = _confounds(fits, labels, selected_label, spec, floor_w)

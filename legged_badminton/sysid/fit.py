@@ -103,13 +103,20 @@ def fit_lockstep(hyps: list[Hypothesis], cost_fn, generations: int = 15, popsize
         ess.append(cma.CMAEvolutionStrategy(x0, sigma0, opts))
     best = [(np.inf, h.encode(h.seed)) for h in hyps]
     dead: set[int] = set()
-    for _ in range(generations):
+    for g in range(generations):
         active = [i for i, es in enumerate(ess) if i not in dead and not es.stop()]
         if not active:
             break
         asks = {i: ess[i].ask() for i in active}
         batch = [(i, hyps[i].decode(np.asarray(x))) for i in active for x in asks[i]]
+        if g == 0:
+            # the seed itself is a candidate too (e.g. a single fit's optimum that seeds a pair fit): evaluated
+            # with the first generation, kept as the best so far, not told to CMA-ES
+            batch += [(i, hyps[i].decode(best[i][1])) for i in active]
         costs = cost_fn(batch)
+        if g == 0:
+            for m, i in enumerate(active):
+                best[i] = (float(costs[len(costs) - len(active) + m]), best[i][1])
         k = 0
         for i in active:
             c = costs[k:k + len(asks[i])]
