@@ -77,3 +77,33 @@ def test_replay_matches_truth_and_friction_changes_it():
     err_fric = np.sqrt(np.mean((out.q[1] - real) ** 2))
     assert err_null < 2e-3  # independent truth simulator (C MuJoCo RK4 at 4 kHz) agrees with the replay
     assert err_fric > 2 * err_null
+
+
+def test_sysid_drive_kernel_matches_the_actuator_kernel():
+    """Both kernels call actuators.model.motor_torque: same torques for the project's DynaArm (belt, DC clip)."""
+    from types import SimpleNamespace
+
+    import torch
+    import warp as wp
+
+    from legged_badminton.actuators import ActuatorModel, dynaarm, resolve_actuators
+    from legged_badminton.sysid.sim import _drive_torque
+
+    names = list(robot_spec("dynaarm").joint_names)
+    res = resolve_actuators({"arm": dynaarm()}, names)
+    rng = np.random.default_rng(5)
+    q, qd, tgt = rng.normal(0, 0.5, 6), rng.normal(0, 6.0, 6), rng.normal(0, 0.5, 6)
+    f32 = lambda a: wp.array(np.asarray(a, np.float32), device="cpu")  # noqa: E731
+    act = ActuatorModel(res, list(range(6)), list(range(6)), 6, 6, 1, "cpu")
+    state = SimpleNamespace(joint_q=f32(q), joint_qd=f32(qd))
+    control = SimpleNamespace(joint_f=wp.zeros(6, dtype=wp.float32, device="cpu"))
+    act.target[0] = torch.as_tensor(tgt, dtype=torch.float32)
+    act.compute(state, control, 0, 1)
+    out = wp.zeros(6, dtype=wp.float32, device="cpu")
+    sh, el = names.index("SH_FLE"), names.index("EL_FLE")
+    row = lambda a: f32(np.asarray(a)[None, :])  # noqa: E731
+    wp.launch(_drive_torque, dim=1, device="cpu", inputs=[
+        f32(q), f32(qd), row(tgt), row(np.zeros(6)), row(res.kp), row(res.kd), row(np.zeros(6)), row(res.tau_lim),
+        f32(res.tau_sat), f32(res.omega_lim), f32([res.belt_ratio[el]]), row(np.zeros(6)), 6, sh, el, out])
+    np.testing.assert_allclose(out.numpy(), control.joint_f.numpy(), rtol=1e-6, atol=1e-6)
+    assert abs(control.joint_f.numpy()[sh] - act.tau_motor[0].numpy()[sh]) > 1e-3  # the belt reaction is in it

@@ -31,6 +31,29 @@ def dc_motor_clip(tau: float, omega: float, tau_sat: float, tau_lim: float, omeg
     return wp.clamp(tau, lo, hi)
 
 
+@wp.func
+def motor_torque(err: float, err_vel: float, vel: float, drv_err: float, drv_err_vel: float, drv_vel: float,
+                 ratio: float, half_width: float, kp: float, kd: float, tau_sat: float, tau_lim: float,
+                 omega_lim: float):
+    """One motor's torque and speed from its joint's position error, velocity error and speed (shared with sysid).
+
+    Belt: a driven joint's motor sits on q_driven + ratio * q_driver, so the driver joint's errors and speed add
+    with ``ratio`` (ratio 0 and zero driver terms: a direct drive). ``half_width`` > 0 is a dead zone of the
+    motor's position error (play in the transmission; 0: none). Then PD and the DC-motor torque-speed clip."""
+    e = err + ratio * drv_err
+    ed = err_vel + ratio * drv_err_vel
+    om = vel + ratio * drv_vel
+    if half_width > 0.0:
+        if e > half_width:
+            e = e - half_width
+        elif e < -half_width:
+            e = e + half_width
+        else:
+            e = 0.0
+    tau = kp * e + kd * ed
+    return dc_motor_clip(tau, om, tau_sat, tau_lim, omega_lim), om
+
+
 @wp.kernel
 def actuator_kernel(
     joint_q: wp.array[float],
@@ -68,15 +91,19 @@ def actuator_kernel(
         err = target[w, a] - joint_q[q0 + q_index[a]]
         vel = joint_qd[d0 + qd_index[a]]
         s = belt_driver[a]
+        r = float(0.0)
+        drv_err = float(0.0)
+        drv_vel = float(0.0)
         if s >= 0:
             # belt-driven joint: the motor sits on q_driven + r * q_driver
             r = belt_ratio[a]
-            err = err + r * (target[w, s] - joint_q[q0 + q_index[s]])
-            vel = vel + r * joint_qd[d0 + qd_index[s]]
-        tau = kp[a] * err - kd[a] * vel
-        tau = dc_motor_clip(tau, vel, tau_sat[a], tau_lim[a], omega_lim[a])
+            drv_err = target[w, s] - joint_q[q0 + q_index[s]]
+            drv_vel = joint_qd[d0 + qd_index[s]]
+        # no velocity target: the velocity error is -vel
+        tau, om = motor_torque(err, 0.0 - vel, vel, drv_err, 0.0 - drv_vel, drv_vel, r, 0.0, kp[a], kd[a],
+                               tau_sat[a], tau_lim[a], omega_lim[a])
         tau_motor[w, a] = tau
-        omega_motor[w, a] = vel
+        omega_motor[w, a] = om
         tau_joint[w, a] = tau
     # pass 2: the belt motor's torque reacts on the driver joint (serial-equivalent torque)
     for a in range(n):

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
-from legged_badminton.actuators.model import dc_motor_clip
+from legged_badminton.actuators.model import motor_torque
 from legged_badminton.errors import ConfigError, InputError
 
 wp.config.quiet = True
@@ -176,24 +176,20 @@ def _drive_torque(
     base = w * n_joints
     r = ratio[w]
     for j in range(n_joints):
-        e = q_cmd[w, j] - q[base + j]
-        ed = qd_cmd[w, j] - qd[base + j]
-        om = qd[base + j]
+        rj = float(0.0)
+        drv_e = float(0.0)
+        drv_ed = float(0.0)
+        drv_om = float(0.0)
         if j == el and sh >= 0:
-            e = e + r * (q_cmd[w, sh] - q[base + sh])
-            ed = ed + r * (qd_cmd[w, sh] - qd[base + sh])
-            om = om + r * qd[base + sh]
-        hw = half_width[w, j]
-        # backlash as a dead zone of the position error: no spring torque inside the play
-        if e > hw:
-            e = e - hw
-        elif e < -hw:
-            e = e + hw
-        else:
-            e = 0.0
-        tau = kp[w, j] * e + kd[w, j] * ed
-        # the project's DC-motor torque-speed law (sat = inf for a constant clamp), then the limit
-        joint_f[base + j] = dc_motor_clip(tau, om, sat[j], limit[w, j], omega_lim[j])
+            rj = r
+            drv_e = q_cmd[w, sh] - q[base + sh]
+            drv_ed = qd_cmd[w, sh] - qd[base + sh]
+            drv_om = qd[base + sh]
+        # the project's motor law (belt coordinate, PD, DC-motor torque-speed clip; sat = inf for a constant
+        # clamp at the limit) with backlash as a dead zone of the position error: no spring torque in the play
+        tau, om = motor_torque(q_cmd[w, j] - q[base + j], qd_cmd[w, j] - qd[base + j], qd[base + j], drv_e, drv_ed,
+                               drv_om, rj, half_width[w, j], kp[w, j], kd[w, j], sat[j], limit[w, j], omega_lim[j])
+        joint_f[base + j] = tau
     if sh >= 0 and el >= 0:
         joint_f[base + sh] = joint_f[base + sh] + r * joint_f[base + el]
     # the diagonal of the drive damping is also written into joint_damping, which MuJoCo integrates
