@@ -61,3 +61,40 @@ def test_polish_recovers_least_squares_and_sandwich_covariance():
     sd_ols = 0.05 / np.sqrt(np.diag(Am.T @ Am))  # i.i.d. noise: the sandwich should agree within sampling error
     assert np.all(sd > 0.4 * sd_ols) and np.all(sd < 2.5 * sd_ols)
     assert res[0]["corr"].shape == (2, 2)
+
+
+def test_evidence_counts_only_windows_where_the_hypothesis_predicts_something_new():
+    # a torque limit acting in 3 of 7 held-out windows: elsewhere both replays agree and say nothing
+    W, n, J = 7, 20, 6
+    rng = np.random.default_rng(1)
+    floor = np.full((W, J), 1e-8)
+    q_base = rng.normal(size=(W, n, J))
+    q_hyp = q_base.copy()
+    act = [1, 3, 6]
+    q_hyp[act] += 0.05
+    base = np.full((W, J), 2e-8)
+    base[act] = 4e-5
+    hyp = base.copy()
+    hyp[act] = 2e-8
+    ev = evidence(base, hyp, floor, q_base, q_hyp)
+    assert ev["windows"] == 3 and ev["passed"]
+    hyp[act[0]] = base[act[0]]  # the gain rests on two windows only: leaving one out must still clear log 2
+    hyp[act[1]] = base[act[1]]
+    assert not evidence(base, hyp, floor, q_base, q_hyp)["passed"]
+
+
+def test_balanced_split_holds_out_part_of_a_localised_mismatch():
+    from types import SimpleNamespace
+
+    from legged_badminton.sysid.diagnose import balanced_split
+
+    seg = np.repeat(np.arange(12), 100)
+    r = np.full((1200, 6), 1e-3)
+    for s in (1, 7, 10):  # the mismatch shows only in these experiments (all ≡ 1 mod 3)
+        r[seg == s, 0] = 1.0
+    ee = {"r": r, "tau0": np.ones((1200, 6)), "sm": lambda a: a}
+    held = balanced_split(SimpleNamespace(seg=seg), ee)
+    hit = {s for s in (1, 7, 10) if held[seg == s].all()}
+    assert len(hit) == 1  # one of the three held out, two left to fit on
+    assert 0.2 < held.mean() < 0.45
+    assert all(held[seg == s].all() or not held[seg == s].any() for s in range(12))  # whole segments

@@ -107,3 +107,14 @@ def test_sysid_drive_kernel_matches_the_actuator_kernel():
         f32(res.tau_sat), f32(res.omega_lim), f32([res.belt_ratio[el]]), row(np.zeros(6)), 6, sh, el, out])
     np.testing.assert_allclose(out.numpy(), control.joint_f.numpy(), rtol=1e-6, atol=1e-6)
     assert abs(control.joint_f.numpy()[sh] - act.tau_motor[0].numpy()[sh]) > 1e-3  # the belt reaction is in it
+
+
+def test_second_effect_screen_sees_what_the_first_leaves():
+    fr = np.zeros(6)
+    fr[2] = 3.0
+    spec, rec = _truth_recording({"coulomb_friction": {"friction": fr}})
+    data = diagnose.prepare(rec, spec, nominal_model(spec, "ideal"))
+    before = diagnose.screen(data)["effects"]["coulomb_friction"]["score"]
+    after = diagnose.screen(diagnose.given(data, {"coulomb_friction": {"friction": fr}}))["effects"]
+    assert after["coulomb_friction"]["score"] < 0.05 * before
+    assert max(o["score"] for o in after.values()) < 0.1 * before

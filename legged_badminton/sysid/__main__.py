@@ -33,6 +33,10 @@ def main(argv=None) -> int:
     c.add_argument("--out", required=True)
     c.add_argument("--duration", type=float, default=20.0)
     c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--base", default="ideal", choices=["ideal", "project"],
+                   help="nominal the truth is built on (project: the training env's arm; diagnose with the same --nominal)")
+    c.add_argument("--null-share", type=float, default=0.2, help="probability of a case with no hidden effect")
+    c.add_argument("--pair-share", type=float, default=0.2, help="probability of a case with two hidden effects")
     b = sub.add_parser("benchmark", help="run diagnose on every concealed case in DIR and score it")
     b.add_argument("dir")
     b.add_argument("--nominal", default="ideal", choices=["ideal", "project"])
@@ -65,7 +69,8 @@ def main(argv=None) -> int:
         elif a.cmd == "conceal":
             from legged_badminton.sysid import conceal
 
-            ids = conceal.generate_cases(a.out, a.cases, duration=a.duration, seed=a.seed)
+            ids = conceal.generate_cases(a.out, a.cases, duration=a.duration, seed=a.seed, null_share=a.null_share,
+                                         pair_share=a.pair_share, base=a.base)
             print(f"wrote {len(ids)} cases to {a.out}/cases (answers in {a.out}/answers)")
         elif a.cmd == "benchmark":
             from legged_badminton.sysid import benchmark

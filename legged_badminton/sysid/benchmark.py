@@ -56,20 +56,25 @@ def run(case_dir: str | Path, nominal: str = "ideal", log=print) -> dict:
         ans = json.loads((case_dir / "answers" / f"{c.stem}.json").read_text())  # read only for scoring
         truth = ans["effects"]
         tnames = [t["effect"] for t in truth]
-        top = rep["selected"][0]["effect"] if rep["selected"] else None
+        # an effect the nominal already has is reported as re-tuned, not missing (--nominal project): a hidden
+        # effect of that kind counts as found there; on a null case a re-tune is a false positive too
+        found = rep["selected"] + rep.get("retuned", [])
+        top = found[0]["effect"] if found else None
         st = np.array(diag.split["heldout_starts"])
         tp = {t["effect"]: {k: np.asarray(v, float) if np.ndim(v) else float(v) for k, v in t["params"].items()}
               for t in truth}
-        perr, cover = _param_errors(rep["selected"], truth, list(spec.joint_names))
+        perr, cover = _param_errors(found, truth, list(spec.joint_names))
         gap = None
         if truth:
             err_t = dg.window_errors(diag.data, dg.replay_windows(diag.data, [tp], st, diag.traces["n"]), st)[0]
             r_truth = float(np.sqrt(np.mean(err_t)))
             r_nom, r_fit = rep["rmse"]["nominal"]["heldout"]["overall"], rep["rmse"]["fitted"]["heldout"]["overall"]
             gap = (r_nom - r_fit) / (r_nom - r_truth) if r_nom - r_truth > 1e-12 else None
-        row = {"case": c.stem, "truth": tnames, "selected": [s["effect"] for s in rep["selected"]], "top1": top,
+        row = {"case": c.stem, "truth": tnames, "selected": [s["effect"] for s in rep["selected"]],
+               "retuned": [s["effect"] for s in rep.get("retuned", [])], "top1": top,
                "correct": bool((top in tnames) if truth else (top is None)),
-               "all_found": sorted(tnames) == sorted(s["effect"] for s in rep["selected"]),
+               "all_found": sorted(tnames) == sorted(s["effect"] for s in found),
+               "base": ans.get("base", "ideal"), "nominal": nominal,
                "param_errors": perr, "covered_2sigma": cover,
                "gap_closed": gap, "seconds": round(elapsed, 1)}
         rows.append(row)

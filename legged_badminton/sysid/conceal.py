@@ -16,7 +16,7 @@ import numpy as np
 from legged_badminton.errors import ConfigError
 from legged_badminton.sysid import excite
 from legged_badminton.sysid.effects import EFFECTS
-from legged_badminton.sysid.sim import RobotSpec, robot_spec
+from legged_badminton.sysid.sim import Nominal, RobotSpec, nominal_model, robot_spec
 
 TRUTH_RATE = 4000.0
 Q_NOISE = 2.5e-5  # [rad] encoder accuracy (robot_figures.md B5: ±25 µrad)
@@ -24,9 +24,13 @@ QD_NOISE = 2e-3  # [rad/s]
 
 
 class TruthSim:
-    """C-MuJoCo arm with explicit drives and the hidden effects."""
+    """C-MuJoCo arm with explicit drives and the hidden effects.
 
-    def __init__(self, spec: RobotSpec, effects: dict[str, dict], rate: float = TRUTH_RATE):
+    ``base`` (optional): a nominal model whose effects the truth already has (``--nominal project``: the
+    training env's friction, damping, armature, DC-motor torque-speed clamp and belt); the hidden effects go
+    on top by the documented rules (friction/damping/armature add, a limit takes the minimum, ratio replaces)."""
+
+    def __init__(self, spec: RobotSpec, effects: dict[str, dict], rate: float = TRUTH_RATE, base: Nominal | None = None):
         import mujoco
 
         self.mj = mujoco
@@ -41,9 +45,20 @@ class TruthSim:
         self.p = {"friction": np.zeros(J), "damping": np.zeros(J), "armature": np.zeros(J), "delay": np.zeros(J),
                   "width": np.zeros(J), "limit": np.full(J, np.inf), "ratio": 0.0, "mass": 0.0,
                   "kp_scale": np.ones(J), "kd_scale": np.ones(J), "offset": np.zeros(J)}
+        self.sat, self.omega_lim = np.full(J, np.inf), np.full(J, np.inf)
+        if base is not None:
+            self.p["ratio"] = float(base.ratio)
+            self.p["limit"] = np.asarray(base.limit, float).copy()
+            if base.sat is not None:
+                self.sat, self.omega_lim = np.asarray(base.sat, float), np.asarray(base.omega_lim, float)
         for params in effects.values():
             for k, v in params.items():
-                self.p[k] = np.asarray(v, dtype=float) if np.ndim(v) else float(v)
+                val = np.asarray(v, dtype=float) if np.ndim(v) else float(v)
+                self.p[k] = np.minimum(self.p[k], val) if k == "limit" else val
+        if base is not None:
+            self.m.dof_frictionloss[:] += base.friction
+            self.m.dof_damping[:] += base.damping
+            self.m.dof_armature[:] += base.armature
         self.m.dof_frictionloss[:] += self.p["friction"]
         self.m.dof_damping[:] += self.p["damping"]
         self.m.dof_armature[:] += self.p["armature"]
@@ -55,12 +70,18 @@ class TruthSim:
     def _drive(self, q, qd, qc, qdc, kp, kd):
         p = self.p
         r = p["ratio"]
-        e, ed = qc - q, qdc - qd
+        e, ed, om = qc - q, qdc - qd, qd.copy()
         e[self.el] += r * e[self.sh]
         ed[self.el] += r * ed[self.sh]
+        om[self.el] += r * qd[self.sh]
         h = 0.5 * p["width"]
         e = np.where(e > h, e - h, np.where(e < -h, e + h, 0.0))
-        tau = np.clip(kp * p["kp_scale"] * e + kd * p["kd_scale"] * ed, -p["limit"], p["limit"])
+        tau = kp * p["kp_scale"] * e + kd * p["kd_scale"] * ed
+        # torque-speed law of a DC motor (inf: none), then the symmetric limit
+        with np.errstate(invalid="ignore"):
+            hi = np.where(np.isfinite(self.sat), np.maximum(self.sat * (1 - om / self.omega_lim), 0.0), np.inf)
+            lo = np.where(np.isfinite(self.sat), np.minimum(self.sat * (-1 - om / self.omega_lim), 0.0), -np.inf)
+        tau = np.clip(tau, np.maximum(lo, -p["limit"]), np.minimum(hi, p["limit"]))
         out = tau.copy()
         out[self.sh] += r * tau[self.el]
         return out
@@ -152,8 +173,10 @@ def random_effect(name: str, spec: RobotSpec, rng: np.random.Generator, tau_max:
     raise ConfigError(f"conceal: unknown effect {name!r}")
 
 
-def make_case(spec: RobotSpec, effect_names: list[str], seed: int, duration: float) -> tuple[dict, dict]:
-    """One concealed case: (recording arrays, answer)."""
+def make_case(spec: RobotSpec, effect_names: list[str], seed: int, duration: float,
+              base: str = "ideal") -> tuple[dict, dict]:
+    """One concealed case: (recording arrays, answer). ``base``: the nominal the truth is built on."""
+    nom = nominal_model(spec, base) if base != "ideal" else None
     rng = np.random.default_rng(seed)
     cmds = excite.generate(spec, duration=duration, seed=seed)
     t, qc = cmds["t"], cmds["q_cmd"]
@@ -161,19 +184,19 @@ def make_case(spec: RobotSpec, effect_names: list[str], seed: int, duration: flo
     kp, kd = spec.kp, spec.kd
     tau_max = np.ones(len(spec.joint_names))
     if "torque_limit" in effect_names:
-        _, _, tau0 = TruthSim(spec, {}).run(t, qc, qdc, kp, kd, np.random.default_rng(0))
+        _, _, tau0 = TruthSim(spec, {}, base=nom).run(t, qc, qdc, kp, kd, np.random.default_rng(0))
         tau_max = np.percentile(np.abs(tau0), 99, axis=0)
     effects = {n: random_effect(n, spec, rng, tau_max) for n in effect_names}
-    q, qd, _ = TruthSim(spec, effects).run(t, qc, qdc, kp, kd, rng)
+    q, qd, _ = TruthSim(spec, effects, base=nom).run(t, qc, qdc, kp, kd, rng)
     rec = {"t": t, "joint_names": cmds["joint_names"], "q": q, "qd": qd, "q_cmd": qc, "segment": cmds["segment"],
            "kp": kp, "kd": kd, "robot": np.array(spec.name), "fixed_base": np.array(True)}
     answer = {"effects": [{"effect": n, "params": {k: np.asarray(v).tolist() for k, v in p.items()}}
-                          for n, p in effects.items()], "seed": seed, "duration": duration}
+                          for n, p in effects.items()], "seed": seed, "duration": duration, "base": base}
     return rec, answer
 
 
 def generate_cases(out: str | Path, n_cases: int, robot: str = "dynaarm", duration: float = 20.0, seed: int = 0,
-                   null_share: float = 0.2, pair_share: float = 0.2) -> list[str]:
+                   null_share: float = 0.2, pair_share: float = 0.2, base: str = "ideal") -> list[str]:
     """Write ``n_cases`` cases: ``out/cases/<id>.npz`` and ``out/answers/<id>.json``."""
     if n_cases < 1:
         raise ConfigError(f"conceal.cases: expected >= 1, got {n_cases}")
@@ -190,7 +213,7 @@ def generate_cases(out: str | Path, n_cases: int, robot: str = "dynaarm", durati
         else:
             names = [str(EFFECTS[(i + seed) % len(EFFECTS)])]  # cycle so every effect is covered
         cid = f"case{i:03d}"
-        rec, ans = make_case(spec, names, seed * 1000 + i, duration)
+        rec, ans = make_case(spec, names, seed * 1000 + i, duration, base)
         (out / "cases").mkdir(parents=True, exist_ok=True)
         (out / "answers").mkdir(parents=True, exist_ok=True)
         np.savez_compressed(out / "cases" / f"{cid}.npz", **rec)
