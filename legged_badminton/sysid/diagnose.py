@@ -1,8 +1,9 @@
 """Diagnosis pipeline: screen (equation error) -> confirm (output-error CMA-ES + Levenberg-Marquardt fits)
 -> decide (held-out evidence against the numerical floor) -> report data.
 
-1. Prepare: measured q (logged qd for initial states); segments (logged experiments or 3 s blocks),
-   every third segment held out.
+1. Prepare: measured q (logged qd for initial states); segments (logged experiments or 3 s blocks).
+   The held-out segments (about a third) are chosen so that training and held-out data both contain the
+   conditions where the nominal's equation-error residual concentrates (``balanced_split``).
 2. Screen: the torque residual r = tau_drive_nominal - ID(q, qd, qdd) on the measured trajectory, with qd,
    qdd central differences of q, ZOH-consistent drive torques and one zero-phase low-pass on the residual
    and on every regressor; each effect's signature is fitted on training segments (least squares or a 1-D
@@ -11,10 +12,12 @@
    also gives a cluster-robust covariance) over multiple-shooting windows re-initialised from measured
    states (all hypotheses × population × windows as parallel worlds).
 4. Decide: the nominal's numerical floor f (its own time-step error, Richardson estimate) bounds what a
-   spurious term could absorb, so per held-out window d = log((MSE_base + f) / (MSE_hyp + f)) <= log 2 for
-   any term that is not physically there. An effect is selected only when the 95 % lower confidence bound of
-   mean(d) over held-out windows exceeds log 2 and the overall held-out RMSE improves. A second effect must
-   pass the same test against the single fit. Otherwise: "no significant missing effect".
+   spurious term could absorb: e_hyp >= e_base - f in every window, so over any set of windows the pooled
+   ratio sum(e_base + f) / sum(e_hyp + f) <= 2. An effect is selected when that log-ratio, over the held-out
+   windows where its replay differs from the base's and with any one of them left out, exceeds log 2, and
+   the overall held-out RMSE improves. A second effect is screened on the residual the first leaves and must
+   pass the same test against the nominal, the single fits and the pair without either effect. Otherwise:
+   "no significant missing effect".
 """
 
 from __future__ import annotations
@@ -589,21 +592,24 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
             log(f"  {ties[0]} is indistinguishable from {selected_label} on held-out data with fewer parameters")
             selected_label = min(ties, key=lambda k: (n_par(k), -fits[k]["evidence"]["gain"]))
     # second effect (forward selection with backward check): a pair is fitted when the best single leaves
-    # held-out error clearly above the numerical floor (95 % lower bound of its pooled held-out MSE), or, when no
-    # single passes, when the nominal's error is clearly above it (two effects that each explain part of the
+    # held-out error clearly above the numerical floor (pooled MSE > 2 floors with any one window left out), or,
+    # when no single passes, when the nominal's error is clearly above it (two effects that each explain part of the
     # error can each fail alone). A pair is selected only if it passes the held-out test against the nominal,
     # against each of its own single fits (both effects are needed) and against the selected single.
-    def mse_lcb(err):
-        e1 = err.mean(axis=1)
-        nw = len(e1)
-        return e1.mean() - (student_t.ppf(0.95, nw - 1) * e1.std(ddof=1) / np.sqrt(nw) if nw > 1 else np.inf)
+    def left_over(err):
+        """Pooled held-out MSE over the pooled floor, with any one window left out (the smallest)."""
+        e, f = err.mean(axis=1), floor_w.mean(axis=1)
+        if len(e) < 2:
+            return 0.0
+        return float(np.min((e.sum() - e) / (f.sum() - f + 1e-30)))
 
     ref = selected_label
-    left_lcb = mse_lcb(fits[ref]["err"]["heldout"] if ref else base_err["heldout"])
+    left = left_over(fits[ref]["err"]["heldout"] if ref else base_err["heldout"])
     useful = [k for k in order if fits[k]["evidence"]["gain"] > 0]
     combos, screens = [], {}
-    if left_lcb <= floor or not useful:
-        log(f"{ref or 'nominal'} leaves held-out MSE LCB {left_lcb:.2e} vs floor {floor:.2e}: no pair fit")
+    if left <= 2.0 or not useful:
+        # what is left is within twice the numerical error (a complete model leaves about 1x)
+        log(f"{ref or 'nominal'} leaves held-out MSE {left:.2f}x the floor (leave-one-out min): no pair fit")
     else:
         # anchor: the selected single, else the single with the largest held-out gain. The second effect is
         # screened again on the equation error the anchor leaves (forward selection), and the fitted
@@ -615,24 +621,35 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
                   if n != anchor and scr2["effects"][n]["score"] > SCREEN_MIN
                   and (fx.LIB[n].per_joint is False or scr2["effects"][n]["joints"])][:2]
         log(f"screen of what {anchor} leaves: {[(n, round(scr2['effects'][n]['score'], 4)) for n in second]}")
-        screens = {n: scr2 for n in second if n not in fits}
+        # an effect the second screen proposes takes its joints and seed from that screen (the residual the
+        # anchor leaves), not from its single fit, which had to mimic the anchor's effect as well
+        screens = {n: scr2 for n in second}
         rest = [k for k in useful if k != anchor][:2]
         combos = [(anchor, k) for k in dict.fromkeys(second + rest)]
         if len(rest) == 2:
             combos.append(tuple(rest))
         combos = combos[:3]
     if combos:
-        pairs = [hyp(list(c), seed_from={e: fits[e]["params"][e] for e in c if e in fits}, screens=screens)
+        pairs = [hyp(list(c), seed_from={e: fits[e]["params"][e] for e in c if e in fits
+                                         and (e == c[0] or e not in screens)}, screens=screens if c[0] == anchor else {})
                  for c in combos]
         log(f"fitting pairs {[h.label() for h in pairs]}")
         res = fit(pairs)
-        pe = evaluate([r["params"] for r in res])
+        # backward check: each pair also without one of its effects, the other kept at the pair's values (a pair
+        # must not pass only because its re-fit improved the first effect's parameters)
+        reduced = [{e: v for e, v in r["params"].items() if e != drop} for r in res for drop in r["params"]]
+        pe = evaluate([r["params"] for r in res] + reduced)
+        nr = len(res)
         for i, (h, r) in enumerate(zip(pairs, res)):
             err = {"heldout": pe["heldout"][i]}
             r["q_heldout"] = pe["q_heldout"][i]
             rivals = [k for k in dict.fromkeys([*combos[i], *([ref] if ref else [])]) if k in fits]
             over = {k: evidence(fits[k]["err"]["heldout"], err["heldout"], floor_w, fits[k]["q_heldout"],
                                 r["q_heldout"]) for k in rivals}
+            for m, drop in enumerate(r["params"]):
+                kk = nr + 2 * i + m
+                over[f"pair without {drop}"] = evidence(pe["heldout"][kk], err["heldout"], floor_w,
+                                                        pe["q_heldout"][kk], r["q_heldout"])
             ev_base = evidence(base_err["heldout"], err["heldout"], floor_w, q_h, r["q_heldout"])
             worst = min(over, key=lambda k: over[k]["log_ratio_lcb"])
             fits[h.label()] = {"hyp": h, **r, "err": err, "score": oe_score(err["heldout"], base_err["heldout"]),

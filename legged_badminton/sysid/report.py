@@ -30,12 +30,14 @@ def build(diag: Diagnosis, real_path: str, nominal: str) -> dict:
                     "missing: " + ", ".join(s["effect"] for s in diag.selected)),
         "retuned": diag.retuned, "confounds": diag.confounds, "rmse": diag.rmse, "split": diag.split,
         "numerical_floor": diag.floor, "signature_after_fit": diag.signatures,
-        "decision_rule": ("per held-out window d = log((MSE_base + floor) / (MSE_hyp + floor)) (pooled joints; floor ="
-                          " the base replay's own time-step error); a term that is not present can at most absorb the"
-                          " floor, i.e. d <= log 2. Selected when the one-sided 95 % Student-t lower bound of mean(d)"
-                          " over held-out windows exceeds log 2, the pooled MSE gain exceeds the floor and the overall"
-                          " held-out RMSE improves; a second effect must pass the same test against the single fit;"
-                          " of rivals the held-out data cannot separate, the one with fewer parameters is taken"),
+        "decision_rule": ("held-out windows where the hypothesis' replay differs from the base's by more than the"
+                          " base replay's own time-step error (floor f) are informative; over them the pooled ratio"
+                          " R = sum(MSE_base + f) / sum(MSE_hyp + f) is <= 2 for a term that is not present (it can at"
+                          " most absorb f). Selected when log R with any one informative window left out exceeds"
+                          " log 2, the pooled MSE gain exceeds the floor and the overall held-out RMSE improves. A"
+                          " second effect (screened again on the residual the first leaves) must pass the same test"
+                          " against the nominal, each single fit, the selected single and the pair without either"
+                          " effect; of rivals the held-out data cannot separate, the one with fewer parameters is taken"),
         "units": {"friction": "N·m", "damping": "N·m·s/rad", "armature": "kg·m²", "delay": "s", "width": "rad",
                   "limit": "N·m", "ratio": "-", "mass": "kg", "kp_scale": "-", "kd_scale": "-", "offset": "rad"},
     }, loc
@@ -48,13 +50,13 @@ def _markdown(rep: dict) -> str:
     L += [f"Numerical floor of the nominal replay (time-step error, Richardson): RMSE {fl['rmse']:.2e} rad.", ""]
     L += ["## Selected effects", ""]
     if not rep["selected"]:
-        L.append("None: no candidate's held-out improvement exceeded the numerical floor with 95 % confidence.")
+        L.append("None: no candidate's held-out improvement cleared the numerical-floor bound (log 2) with any one window left out.")
     for s in rep["selected"] + rep.get("retuned", []):
         ev = s["evidence"]
         tag = " (already in the nominal: parameter re-tuned, not missing)" if s in rep.get("retuned", []) else ""
         L.append(f"- **{s['effect']}**{tag} on {', '.join(s['joints'])}: held-out RMSE {ev['rmse_base']:.2e} -> "
-                 f"{ev['rmse_hyp']:.2e} rad; mean log-ratio {ev['log_ratio']:.2f} (95 % LCB {ev['log_ratio_lcb']:.2f}, "
-                 f"needs > log 2 = 0.69) over {ev['windows']} held-out windows")
+                 f"{ev['rmse_hyp']:.2e} rad; pooled log-ratio {ev['log_ratio']:.2f} (leave-one-window-out minimum "
+                 f"{ev['log_ratio_lcb']:.2f}, needs > log 2 = 0.69) over {ev['windows']} informative held-out windows")
         for p, v in s["params"].items():
             if "value" in v:
                 L.append(f"  - {p} = {v['value']:.4g} ± {v['std']:.2g} {rep['units'][p]} (1σ)")
@@ -64,7 +66,7 @@ def _markdown(rep: dict) -> str:
     L += ["", "± is one standard deviation from the cluster-robust (sandwich) covariance of the least-squares fit "
           "over the training windows at the optimum.", ""]
     L += ["", "## Hypotheses (ranked by held-out output-error score; screen = equation-error score)", "",
-          "| effect | joints | held-out MSE share removed | log-ratio LCB (needs > 0.69) | passed | screen score |",
+          "| effect | joints | held-out MSE share removed | log-ratio, leave-one-out min (needs > 0.69) | passed | screen score |",
           "|---|---|---|---|---|---|"]
     for h in rep["hypotheses"]:
         ev = h["evidence"]
