@@ -161,6 +161,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="override the N-P3O kappa schedule of the benchmark train cfg")
     parser.add_argument("--kappa-lr", type=float, default=None, help="N-P3O kappa_lr (adaptive schedule)")
     parser.add_argument("--kappa-min", type=float, default=None, help="N-P3O kappa_min (adaptive schedule)")
+    parser.add_argument("--np3o-option", action="append", default=[], metavar="KEY=VALUE",
+                        help="any other N-P3O key of the train cfg's algorithm section, VALUE as JSON; repeatable "
+                             "(e.g. --np3o-option violation_adv_mean=true --np3o-option cost_control_variate=false "
+                             "for the paper's form of the cost surrogate)")
     parser.add_argument("--reuse", default=None, metavar="JSON",
                         help="take the runs of the methods not in --methods (same seeds) from an earlier benchmark "
                              "JSON with the same iterations, num_envs, penalty weight and device, instead of "
@@ -182,6 +186,15 @@ def main(argv: list[str] | None = None) -> int:
 
     np3o_options = {k: v for k, v in (("kappa_schedule", args.kappa_schedule), ("kappa_lr", args.kappa_lr),
                                        ("kappa_min", args.kappa_min)) if v is not None}
+    for item in args.np3o_option:
+        key, sep, value = item.partition("=")
+        try:
+            if not sep or not key:
+                raise ValueError("expected KEY=VALUE")
+            np3o_options[key] = json.loads(value)
+        except ValueError as exc:
+            print(f"error: --np3o-option {item!r}: {exc}", file=sys.stderr)
+            return 2
     jobs = [
         dict(method=method, seed=seed, iterations=args.iterations, num_envs=args.num_envs,
              penalty_weight=args.penalty_weight, device=args.device, kappa=args.kappa, cost_type=args.cost_type,

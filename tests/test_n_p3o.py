@@ -161,9 +161,14 @@ def test_cost_gae_and_per_constraint_normalization():
     torch.testing.assert_close(adv.mean(0), torch.zeros(2), atol=1e-5, rtol=0)
     torch.testing.assert_close(adv.std(0), torch.ones(2))
     torch.testing.assert_close(adv, (raw - raw.mean(0)) / raw.std(0))
-    # Normalized violation: ((1 - gamma) J_C - budget + mu) / sigma, budgets from the term configs (0, 0.01).
-    expected_viol = ((1 - alg.gamma) * ref.flatten(0, 1).mean(0) - torch.tensor([0.0, 0.01]) + raw.mean(0)) / raw.std(0)
-    torch.testing.assert_close(alg.cost_violation, expected_viol)
+    # Normalized violation: ((1 - gamma) J_C - budget) / sigma, budgets from the term configs (0, 0.01) ...
+    excess = (1 - alg.gamma) * ref.flatten(0, 1).mean(0) - torch.tensor([0.0, 0.01])
+    torch.testing.assert_close(alg.cost_violation, excess / raw.std(0))
+    # ... and the paper's form with the mean cost advantage added, ((1 - gamma) J_C - budget + mu) / sigma.
+    alg.violation_adv_mean = True
+    with torch.inference_mode():
+        alg.compute_returns(obs)
+    torch.testing.assert_close(alg.cost_violation, (excess + raw.mean(0)) / raw.std(0))
 
 
 def test_cost_penalty_is_gated_and_scales_with_kappa():
@@ -175,7 +180,8 @@ def test_cost_penalty_is_gated_and_scales_with_kappa():
     alg.cost_violation = torch.tensor([100.0, -100.0])  # first violated, second satisfied with a wide margin
     pen1, loss_c = alg.cost_penalty(ratio, adv)
     clipped = ratio.clamp(0.8, 1.2)
-    surr0 = torch.max(ratio * adv[:, 0], clipped * adv[:, 0]).mean()
+    # The surrogate minus its value at r = 1 (the control variate): mean(max(r A, clip(r) A) - A) + viol.
+    surr0 = (torch.max(ratio * adv[:, 0], clipped * adv[:, 0]) - adv[:, 0]).mean()
     torch.testing.assert_close(loss_c[0], surr0 + 100.0)
     torch.testing.assert_close(pen1, surr0 + 100.0)  # relu() removes the satisfied constraint
     alg.kappa = torch.tensor([3.0, 1.0])
@@ -189,6 +195,19 @@ def test_cost_penalty_is_gated_and_scales_with_kappa():
     r2 = torch.tensor([0.7, 1.0, 1.3, 1.1], requires_grad=True)
     alg.cost_penalty(r2, adv)[0].backward()
     assert r2.grad[2] == 0
+    # At r = 1 the gate sees exactly the violation term, whatever the mini-batch's mean advantage; the paper's
+    # form (no control variate) adds that mean, and the gradient is the same either way.
+    ones = torch.ones(4, requires_grad=True)
+    _, at_one = alg.cost_penalty(ones, adv)
+    torch.testing.assert_close(at_one, alg.cost_violation)
+    at_one[0].backward()
+    grad_cv = ones.grad.clone()
+    alg.cost_control_variate = False
+    ones.grad = None
+    _, at_one_paper = alg.cost_penalty(ones, adv)
+    torch.testing.assert_close(at_one_paper, adv.mean(0) + alg.cost_violation)
+    at_one_paper[0].backward()
+    torch.testing.assert_close(ones.grad, grad_cv)
 
 
 class _BanditEnv(VecEnv):

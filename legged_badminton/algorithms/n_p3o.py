@@ -4,8 +4,11 @@ Per constraint i with per-step cost c_i >= 0, budget b_i (allowed average cost p
 
 * cost GAE: ``A_Ci`` by GAE(gamma, lambda) on ``c_i`` with ``V_Ci``; ``R_Ci = A_Ci + V_Ci``;
 * normalization over the rollout: ``mu_i = mean(A_Ci)``, ``sigma_i = std(A_Ci)``, ``Â_Ci = (A_Ci - mu_i) / sigma_i``;
-* normalized violation: ``viol_i = ((1 - gamma) J_Ci - b_i + mu_i) / sigma_i`` with ``J_Ci = mean(R_Ci)``;
-* clipped pessimistic cost surrogate: ``L_Ci = E[max(r Â_Ci, clip(r, 1-eps, 1+eps) Â_Ci)] + viol_i``;
+* normalized violation: ``viol_i = ((1 - gamma) J_Ci - b_i) / sigma_i`` with ``J_Ci = mean(R_Ci)`` (the paper adds
+  ``mu_i`` to the numerator, ``violation_adv_mean=True``; see ``compute_returns`` for why that is off by default);
+* clipped pessimistic cost surrogate: ``L_Ci = E[max(r Â_Ci, clip(r, 1-eps, 1+eps) Â_Ci) - Â_Ci] + viol_i`` per
+  mini-batch; the ``- Â_Ci`` (``cost_control_variate``, on by default, not in the paper) has rollout mean 0 and no
+  gradient, it removes the mini-batch's sampling noise of ``mean(Â_Ci)`` from the value the relu gate sees;
 * loss = PPO loss + ``sum_i kappa_i relu(L_Ci)`` + ``cost_value_loss_coef`` * cost value loss;
 * kappa per update: ``constant``, ``exponential``, ``linear`` (fixed schedules up to ``kappa_max``) or ``adaptive``
   (dual ascent on the rollout's mean cost vs the budget, see ``_step_kappa``).
@@ -62,6 +65,8 @@ class NP3O(PPO):
         kappa_min: float = 0.0,
         cost_value_loss_coef: float = 1.0,
         cost_adv_eps: float = 1e-8,
+        violation_adv_mean: bool = False,
+        cost_control_variate: bool = True,
         entropy_coef_decay: float = 1.0,
         **ppo_kwargs,
     ) -> None:
@@ -121,6 +126,8 @@ class NP3O(PPO):
         """Mean raw cost per step of the last rollout (all ranks), the signal of the adaptive kappa schedule."""
         self.cost_value_loss_coef = cost_value_loss_coef
         self.cost_adv_eps = cost_adv_eps
+        self.violation_adv_mean = bool(violation_adv_mean)
+        self.cost_control_variate = bool(cost_control_variate)
         self.entropy_coef_decay = entropy_coef_decay
         self.num_updates = 0
         self.cost_columns: torch.Tensor | None = None
@@ -199,7 +206,12 @@ class NP3O(PPO):
         self.cost_adv_mean = mean
         self.cost_adv_std = std
         self.cost_return_mean = st.cost_returns.flatten(0, 1).mean(0)
-        self.cost_violation = ((1.0 - self.gamma) * self.cost_return_mean - self.budgets + mean) / std
+        # The surrogate's value at the rollout policy (r = 1) is the normalized violation of that policy: the centered
+        # advantages average to 0 there, as true advantages do on-policy. Adding mu back (the paper's formula,
+        # violation_adv_mean=True) adds the cost critic's bias and noise (mu != 0 only through those) with weight 1
+        # next to the (1 - gamma)-weighted violation, and lets it decide the relu gate.
+        excess = (1.0 - self.gamma) * self.cost_return_mean - self.budgets
+        self.cost_violation = (excess + mean if self.violation_adv_mean else excess) / std
 
     # ------------------------------------------------------------------------------------------------------------
     # Update
@@ -232,7 +244,14 @@ class NP3O(PPO):
         surrogate = cost_advantages * r
         surrogate_clipped = cost_advantages * torch.clamp(r, 1.0 - self.clip_param, 1.0 + self.clip_param)
         # Pessimistic for a cost: take the larger of the two (PPO takes the smaller advantage for a reward).
-        loss_c = torch.max(surrogate, surrogate_clipped).mean(0) + self.cost_violation
+        surrogate_pess = torch.max(surrogate, surrogate_clipped)
+        if self.cost_control_variate:
+            # Subtract the surrogate's value at r = 1, i.e. A_C itself: its rollout mean is exactly 0 (centered), so
+            # the rollout-level L_C and the gradient are unchanged, but the mini-batch estimate loses the sampling
+            # noise of mean(A_C) over the mini-batch: on the point-mass benchmark that noise (std 0.023) is about three
+            # times the typical |viol_i| (0.008), so without this term it, not the budget, would set the relu gate.
+            surrogate_pess = surrogate_pess - cost_advantages
+        loss_c = surrogate_pess.mean(0) + self.cost_violation
         return (self.kappa * torch.relu(loss_c)).sum(), loss_c
 
     def update(self) -> dict[str, float]:
@@ -453,7 +472,7 @@ class NP3O(PPO):
 
         N-P3O keys in ``cfg["algorithm"]``: ``constraints`` (names to enforce, default all of the env's),
         ``kappa_schedule``, ``kappa_growth``, ``kappa_ramp_iterations``, ``kappa_lr``, ``kappa_min``,
-        ``cost_value_loss_coef``, ``cost_adv_eps``,
+        ``cost_value_loss_coef``, ``cost_adv_eps``, ``violation_adv_mean``, ``cost_control_variate``,
         ``entropy_coef_decay``. ``cfg["cost_critic"]`` (optional) configures the cost critic model like
         ``cfg["critic"]`` (default: the critic's config); it reads the ``cost_critic`` obs set, default the critic's.
         """
