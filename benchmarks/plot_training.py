@@ -1,6 +1,9 @@
 """Plot training curves from a run's TensorBoard events (reward, reach error at swing time, success rate).
 
-    python benchmarks/plot_training.py EVENTS_FILE_OR_RUN_DIR --out docs/anymal_reach_training.png [--json OUT.json]
+    python benchmarks/plot_training.py EVENTS_OR_RUN_DIR [MORE ...] --out docs/anymal_reach_training.png [--json OUT.json]
+
+Several sources (a run and the runs resumed from it) are joined into one curve by iteration; where two overlap, the
+later source wins.
 """
 
 from __future__ import annotations
@@ -21,29 +24,32 @@ PANELS = [("Train/mean_reward", "mean episode reward"), ("Task/reach_error", "re
 
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("events")
+    p.add_argument("events", nargs="+")
     p.add_argument("--out", required=True)
     p.add_argument("--json")
     a = p.parse_args()
-    path = Path(a.events)
-    if path.is_dir():
-        path = sorted(path.glob("events.out.tfevents.*"))[-1]
-    acc = EventAccumulator(str(path), size_guidance={"scalars": 0})
-    acc.Reload()
-    tags = acc.Tags()["scalars"]
+    series: dict[str, dict[int, float]] = {}
+    for src in a.events:
+        path = Path(src)
+        if path.is_dir():
+            path = sorted(path.glob("events.out.tfevents.*"))[-1]
+        acc = EventAccumulator(str(path), size_guidance={"scalars": 0})
+        acc.Reload()
+        for tag in acc.Tags()["scalars"]:
+            series.setdefault(tag, {}).update({e.step: e.value for e in acc.Scalars(tag)})
     fig, axes = plt.subplots(1, len(PANELS), figsize=(4.2 * len(PANELS), 3.2))
     summary = {}
     for ax, (tag, label) in zip(axes, PANELS):
-        if tag not in tags:
+        if tag not in series:
             ax.set_title(f"{label}\n(not logged)")
             continue
-        ev = acc.Scalars(tag)
-        ax.plot([e.step for e in ev], [e.value for e in ev], lw=1)
+        steps = sorted(series[tag])
+        vals = [series[tag][k] for k in steps]
+        ax.plot(steps, vals, lw=1)
         ax.set_xlabel("iteration")
         ax.set_title(label, fontsize=9)
         ax.grid(alpha=0.3)
-        summary[tag] = {"last_step": ev[-1].step, "last": ev[-1].value,
-                        "last20_mean": sum(e.value for e in ev[-20:]) / len(ev[-20:])}
+        summary[tag] = {"last_step": steps[-1], "last": vals[-1], "last20_mean": sum(vals[-20:]) / len(vals[-20:])}
     fig.tight_layout()
     fig.savefig(a.out, dpi=110)
     print(json.dumps(summary, indent=2))

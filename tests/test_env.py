@@ -117,6 +117,50 @@ def test_illegal_contact_terminates():
     assert bool(env.terminated[0]) and not bool(env.time_out_buf[0])
 
 
+def test_diverged_world_terminates_earns_only_the_penalty_and_resets():
+    """A world whose physics blew up (here: a NaN joint velocity) must not poison rewards, indices or the solver."""
+    cfg = small_reach_cfg(num_envs=3)
+    env = get_task("anymal_reach").env_class(cfg, device="cpu")
+    zero = torch.zeros(3, env.num_actions)
+    env.step(zero)
+    env.joint_qd_all[1, 8] = float("nan")
+    env.joint_qd_all[2, 8] = 1.0e4  # finite but impossible
+    _, rew, done, extras = env.step(zero)
+    term_penalty = cfg.rewards["termination"].weight * env.dt
+    assert done.tolist() == [False, True, True]
+    assert rew[1:].tolist() == pytest.approx([term_penalty, term_penalty])
+    assert torch.isfinite(rew).all()
+    assert float(extras["episode"]["Episode_Termination/diverged"]) == 1.0
+    for _ in range(5):  # reset cleared the solver's warm start: the worlds step on normally
+        _, rew, done, _ = env.step(zero)
+        assert torch.isfinite(env.joint_qd_all).all() and torch.isfinite(rew).all() and not done.any()
+
+
+def test_only_the_legs_touch_the_terrain(reach_env):
+    """robot.terrain_collision_bodies: MuJoCo makes heightfield contacts for the legs only (probes see the rest)."""
+    import mujoco
+
+    m = reach_env.solver.mj_model
+    hfield = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_HFIELD]
+    assert len(hfield) == 1
+    h = hfield[0]
+    touching = {int(m.geom_bodyid[g]) for g in range(m.ngeom) if g != h and
+                ((m.geom_contype[g] & m.geom_conaffinity[h]) or (m.geom_contype[h] & m.geom_conaffinity[g]))}
+    # MuJoCo body names carry the MJCF path ("..._LF_HIP_LF_THIGH"): keep the last "<leg>_<part>"
+    names = {"_".join(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b).split("_")[-2:]) for b in touching}
+    assert names == {f"{leg}_{part}" for leg in ("LF", "RF", "LH", "RH") for part in ("THIGH", "SHANK")}
+    assert len(reach_env.terrain_collision_shapes) == 12  # thigh box, shank capsule, foot sphere per leg
+
+
+def test_terrain_collision_pattern_naming_no_body_fails():
+    from legged_badminton.errors import ConfigError
+
+    cfg = small_reach_cfg(num_envs=1)
+    cfg.robot.terrain_collision_bodies = ["FOOT_.*"]
+    with pytest.raises(ConfigError, match=r"robot.terrain_collision_bodies: pattern 'FOOT_.\*' names no body"):
+        get_task("anymal_reach").env_class(cfg, device="cpu")
+
+
 def test_noise_config_validation():
     from legged_badminton.errors import ConfigError
 

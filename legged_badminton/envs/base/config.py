@@ -101,6 +101,11 @@ class RobotCfg:
     # bodies whose contact with the ground ends the episode / is penalized (name patterns)
     termination_contact_bodies: list[str] = field(default_factory=lambda: ["base"])
     penalized_contact_bodies: list[str] = field(default_factory=list)
+    # bodies whose collision shapes touch the terrain in the physics (name patterns); None: every collision shape.
+    # Contacts of the other bodies are still seen by the probes above (termination, penalties), but MuJoCo does not
+    # generate heightfield contacts for them: a trunk box on a 0.1 m heightfield makes dozens, which overflow the
+    # per-world contact and constraint buffers and destabilize the solver.
+    terrain_collision_bodies: list[str] | None = None
     ee_site: str = "sweet_spot"
     camera_site: str = "camera"
     soft_joint_pos_limit: float = 0.95
@@ -127,6 +132,10 @@ class EnvCfg:
     rewards: dict[str, RewardTermCfg] = field(default_factory=dict)
     constraints: dict[str, Any] = field(default_factory=dict)  # name -> ConstraintTermCfg (N-P3O)
     min_base_height: float = 0.25  # below this (above terrain) the episode terminates
+    # a world whose state is non-finite or faster than this [rad/s joint, m/s base] has diverged: it terminates, its
+    # rewards are dropped (they would be astronomically large and wreck the critic) and its solver buffers are cleared
+    divergence_joint_vel: float = 100.0
+    divergence_base_vel: float = 20.0
     task: dict[str, Any] = field(default_factory=dict)  # task-specific settings (command ranges, ...)
 
     def __post_init__(self):
@@ -144,6 +153,9 @@ class EnvCfg:
             raise ConfigError(f"env.sim.decimation: expected an integer >= 1, got {self.sim.decimation!r}")
         if not self.episode_length_s > self.sim.control_dt:
             raise ConfigError(f"env.episode_length_s: expected > control dt {self.sim.control_dt}, got {self.episode_length_s}")
+        if not (self.divergence_joint_vel > 0 and self.divergence_base_vel > 0):
+            raise ConfigError(f"env.divergence_joint_vel / divergence_base_vel: expected > 0, got "
+                              f"{self.divergence_joint_vel} / {self.divergence_base_vel}")
         if self.terrain.max_height_diff < 0:
             raise ConfigError(f"env.terrain.max_height_diff: expected >= 0 m, got {self.terrain.max_height_diff}")
         for gname, group in self.observations.items():
@@ -177,6 +189,8 @@ def anymal_dynaarm_robot() -> RobotCfg:
         actuators={"legs": anydrive_legs(), "arm": dynaarm()},
         termination_contact_bodies=["base"],
         penalized_contact_bodies=[".._THIGH", ".._SHANK"],
+        # the legs carry the robot; a base contact ends the episode anyway and the arm is above the knees
+        terrain_collision_bodies=[".._THIGH", ".._SHANK"],
     )
 
 

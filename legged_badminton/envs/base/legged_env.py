@@ -23,6 +23,7 @@ from tensordict import TensorDict
 import newton
 from legged_badminton.actuators import ActuatorModel, resolve_actuators
 from legged_badminton.assets import robot_path
+from legged_badminton.envs.base import mdp
 from legged_badminton.envs.base.config import EnvCfg
 from legged_badminton.errors import ConfigError
 from legged_badminton.utils.joints import resolve_joint_values
@@ -120,6 +121,7 @@ class LeggedEnv:
         self._term_bodies = self._bodies_matching(cfg.robot.termination_contact_bodies, "robot.termination_contact_bodies")
         self._pen_bodies = self._bodies_matching(cfg.robot.penalized_contact_bodies, "robot.penalized_contact_bodies")
         self._contact_probes = self._make_contact_probes(robot)
+        self._terrain_group = self._assign_terrain_collision(robot)
 
         # scene: env origins on a grid, uneven floor shared by all worlds (a static global shape)
         side = int(math.ceil(math.sqrt(self.num_envs)))
@@ -151,6 +153,8 @@ class LeggedEnv:
             # randomized robot friction decides the contact
             mu_ground = min(mu_ground, cfg.domain_rand.friction_range[0])
         shape_cfg = newton.ModelBuilder.ShapeConfig(mu=mu_ground)
+        if self._terrain_group is not None:
+            shape_cfg.collision_group = self._terrain_group
         n = heights.shape[0]
         if cfg.terrain.max_height_diff > 0:
             hf = newton.Heightfield(data=heights, nrow=n, ncol=n, hx=half_size, hy=half_size,
@@ -160,6 +164,27 @@ class LeggedEnv:
             scene.add_ground_plane(cfg=shape_cfg)
         self.model = scene.finalize(device=self.device)
         self._robot_shape_count = robot.shape_count
+
+    TERRAIN_GROUP = 2  # Newton collision group shared by the terrain and the robot shapes allowed to touch it
+
+    def _assign_terrain_collision(self, robot) -> int | None:
+        """Put the collision shapes of ``robot.terrain_collision_bodies`` in the terrain's collision group and the
+        other robot shapes in group 1 (positive groups collide only within themselves, so those never touch the
+        terrain). Returns the terrain's group, or None when every shape collides (the builder's defaults)."""
+        patterns = self.cfg.robot.terrain_collision_bodies
+        if patterns is None:
+            return None
+        bodies = set(self._bodies_matching(patterns, "robot.terrain_collision_bodies"))
+        self.terrain_collision_shapes = []
+        for s in range(robot.shape_count):
+            if robot.shape_collision_group[s] == 0 or not (robot.shape_flags[s] & newton.ShapeFlags.COLLIDE_SHAPES):
+                continue  # visual shapes and sites
+            if robot.shape_body[s] in bodies:
+                robot.shape_collision_group[s] = self.TERRAIN_GROUP
+                self.terrain_collision_shapes.append(robot.shape_label[s].rsplit("/", 1)[-1])
+            else:
+                robot.shape_collision_group[s] = 1
+        return self.TERRAIN_GROUP
 
     def _body_index(self, name: str, field: str) -> int:
         if name not in self.body_names:
@@ -240,6 +265,8 @@ class LeggedEnv:
         self.reset_buf = torch.zeros(n, dtype=torch.bool, device=dev)
         self.time_out_buf = torch.zeros(n, dtype=torch.bool, device=dev)
         self.terminated = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.diverged = torch.zeros(n, dtype=torch.bool, device=dev)
+        self._world_mask_buf = torch.zeros(n + 1, dtype=torch.bool, device=dev)  # + Newton's global world -1
         self.rew_buf = torch.zeros(n, **f32)
         self.common_step_counter = 0
         self.gravity_w = torch.tensor([0.0, 0.0, -1.0], **f32).expand(n, 3)
@@ -410,8 +437,9 @@ class LeggedEnv:
         terrain = self._terrain if hasattr(self, "_terrain") else torch.as_tensor(self._terrain_np)
         terrain = terrain.to(xy.device)
         n = terrain.shape[0]
-        u = ((xy[..., 0] + self._terrain_half) / self._terrain_res).clamp(0, n - 1.001)
-        v = ((xy[..., 1] + self._terrain_half) / self._terrain_res).clamp(0, n - 1.001)
+        # nan_to_num: a diverged world's NaN position must not become an out-of-range index
+        u = torch.nan_to_num((xy[..., 0] + self._terrain_half) / self._terrain_res).clamp(0, n - 1.001)
+        v = torch.nan_to_num((xy[..., 1] + self._terrain_half) / self._terrain_res).clamp(0, n - 1.001)
         c0, r0 = u.floor().long(), v.floor().long()
         fu, fv = u - c0, v - r0
         h00, h01 = terrain[r0, c0], terrain[r0, c0 + 1]
@@ -438,7 +466,8 @@ class LeggedEnv:
             self.joint_qd_all[:, 0:2] += dv
 
     def _check_termination(self) -> None:
-        self.terminated = self.probe_contacts("termination") > 0
+        self.diverged = self._diverged()
+        self.terminated = (self.probe_contacts("termination") > 0) | self.diverged
         if self.has_floating_base:
             h = self.base_pos[:, 2] - self.terrain_height(self.base_pos[:, :2])
             self.terminated |= h < self.cfg.min_base_height
@@ -446,10 +475,28 @@ class LeggedEnv:
         self.time_out_buf = self.episode_length_buf >= self.max_episode_length
         self.reset_buf = self.terminated | self.time_out_buf
 
+    def _world_mask(self, env_mask: torch.Tensor) -> torch.Tensor:
+        """Per-env mask -> the solver's per-world mask (one extra, always False, entry for the global world)."""
+        self._world_mask_buf[: self.num_envs] = env_mask
+        return self._world_mask_buf
+
+    def _diverged(self) -> torch.Tensor:
+        """Worlds whose physics blew up (non-finite, or joint/base speeds no robot reaches)."""
+        c = self.cfg
+        jv, bv = self.joint_qd_all, self.base_lin_vel_w
+        bad = ~torch.isfinite(self.joint_q_all).all(dim=1) | ~torch.isfinite(jv).all(dim=1)
+        bad |= (jv[:, self.qd_index].abs() > c.divergence_joint_vel).any(dim=1)
+        if self.has_floating_base:
+            bad |= ~(bv.norm(dim=1) <= c.divergence_base_vel)  # also catches NaN
+        return bad
+
     def _compute_rewards(self) -> None:
         self.rew_buf.zero_()
+        keep = ~self.diverged
         for name, term in self.reward_terms.items():
             r = term.func(self, **term.params) * (term.weight * self.dt)
+            if term.func is not mdp.termination:  # a diverged world earns only its termination penalty
+                r = torch.where(keep, r, torch.zeros_like(r))
             self.rew_buf += r
             self.episode_sums[name] += r
 
@@ -460,6 +507,7 @@ class LeggedEnv:
             s[env_ids] = 0.0
         out["Episode_Termination/terminated"] = self.terminated[env_ids].float().mean()
         out["Episode_Termination/time_out"] = self.time_out_buf[env_ids].float().mean()
+        out["Episode_Termination/diverged"] = self.diverged[env_ids].float().mean()
         return out
 
     def reset_idx(self, env_ids: torch.Tensor) -> None:
@@ -480,6 +528,9 @@ class LeggedEnv:
         mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         mask[env_ids] = True
         with self._warp_section():
+            # the solver's warm start and applied forces of these worlds are stale (or NaN after a divergence)
+            self.solver.reset(self.state_0, world_mask=wp.from_torch(self._world_mask(mask), dtype=wp.bool),
+                              flags=0)
             newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0,
                            mask=wp.from_torch(mask, dtype=wp.bool))
         self.actions[env_ids] = 0.0
