@@ -11,6 +11,7 @@ full episode on every env. Writes ``<out>/np3o_benchmark.json`` and PNG curves `
 
     python benchmarks/np3o_benchmark.py --threads 1 --jobs 2 --out docs   # full comparison: 600 it, 3 seeds, ~25 min
     python benchmarks/np3o_benchmark.py --iterations 20 --seeds 0 --num-envs 128   # smoke run
+    python benchmarks/np3o_benchmark.py --reference-controller   # hand-written speed-capped policy, no training
     python benchmarks/np3o_benchmark.py --methods np3o --budget 0.008 --reuse docs/n_p3o_benchmark.json \
         --prefix n_p3o_budget008 --threads 1 --jobs 2 --out docs   # an N-P3O variant against the same baselines
 """
@@ -24,7 +25,14 @@ import sys
 
 import torch
 
-from legged_badminton.algorithms.benchmark_task import METHODS, base_train_cfg, run_one
+from legged_badminton.algorithms.benchmark_task import (
+    METHODS,
+    PointMassSpeedCfg,
+    PointMassSpeedEnv,
+    base_train_cfg,
+    evaluate,
+    run_one,
+)
 from legged_badminton.errors import LeggedBadmintonError
 
 def rounded(obj, digits: int = 5):
@@ -36,6 +44,32 @@ def rounded(obj, digits: int = 5):
     if isinstance(obj, (list, tuple)):
         return [rounded(v, digits) for v in obj]
     return obj
+
+
+def reference_controller(speed_cap: float, gain: float, accel_max: float = 4.0):
+    """Hand-written policy (no learning): head for the target at min(speed_cap, braking speed), P-control on v."""
+
+    def policy(obs):
+        o = obs["policy"]
+        rel, vel = o[:, :2], o[:, 2:4]
+        dist = torch.linalg.vector_norm(rel, dim=-1, keepdim=True)
+        # Speed from which 80 % of the full deceleration stops at the target, capped at speed_cap.
+        speed = torch.minimum(torch.full_like(dist, speed_cap), torch.sqrt(2.0 * 0.8 * accel_max * dist))
+        v_des = rel / dist.clamp_min(1e-6) * speed
+        return (gain * (v_des - vel) / accel_max).clamp(-1.0, 1.0)
+
+    return policy
+
+
+def reference_returns(num_envs: int, seed: int) -> list[dict]:
+    """Deterministic evaluation of reference_controller at a few speed caps: what a policy under the limit can earn."""
+    env = PointMassSpeedEnv(PointMassSpeedCfg(num_envs=num_envs), seed=seed)
+    rows = []
+    for cap, gain in ((1.3, 8.0), (1.4, 8.0), (1.49, 8.0), (3.0, 8.0)):
+        stats = evaluate(env, reference_controller(cap, gain))
+        rows.append({"speed_cap": cap, "gain": gain, "episode_return": stats["episode_return"],
+                     "violation_rate": stats["violation_rate"][0]})
+    return rows
 
 
 def _init_worker(threads: int) -> None:
@@ -165,6 +199,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="any other N-P3O key of the train cfg's algorithm section, VALUE as JSON; repeatable "
                              "(e.g. --np3o-option violation_adv_mean=true --np3o-option cost_control_variate=false "
                              "for the paper's form of the cost surrogate)")
+    parser.add_argument("--reference-controller", action="store_true",
+                        help="only evaluate a hand-written speed-capped controller (no training) and exit")
     parser.add_argument("--reuse", default=None, metavar="JSON",
                         help="take the runs of the methods not in --methods (same seeds) from an earlier benchmark "
                              "JSON with the same iterations, num_envs, penalty weight and device, instead of "
@@ -182,6 +218,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.threads:
         torch.set_num_threads(args.threads)
+    if args.reference_controller:
+        for seed in args.seeds:
+            for row in reference_returns(args.num_envs, seed):
+                print(f"seed {seed}: speed cap {row['speed_cap']:4.2f} m/s, gain {row['gain']:.0f}: "
+                      f"return {row['episode_return']:6.1f}, violation rate {row['violation_rate'] * 100:5.2f} %")
+        return 0
     os.makedirs(args.out, exist_ok=True)
 
     np3o_options = {k: v for k, v in (("kappa_schedule", args.kappa_schedule), ("kappa_lr", args.kappa_lr),
