@@ -65,7 +65,7 @@ class SimCfg:
     solver: str = "newton"
     iterations: int = 10
     ls_iterations: int = 10
-    njmax: int = 120  # constraint rows per world
+    njmax: int = 160  # constraint rows per world (120 overflowed on the GPU with 4096+ worlds: rows were dropped)
     nconmax: int = 48  # contacts per world
     integrator: str = "implicitfast"
     cone: str = "pyramidal"
