@@ -3,6 +3,8 @@
 import os
 import time
 
+import torch
+
 import pytest
 
 from legged_badminton.envs import get_task, register, registered_tasks
@@ -92,3 +94,21 @@ def test_resume_picks_newest_run_by_time_not_name(tmp_path):
         find_checkpoint(str(tmp_path), "exp", "zzz_old", 7)
     with pytest.raises(ConfigError, match="run 'nope' not found"):
         find_checkpoint(str(tmp_path), "exp", "nope")
+
+
+def test_action_std_is_bounded_in_the_built_actor():
+    """train.std_range reaches rsl-rl's distribution: a runaway std head is clamped, and bad ranges fail."""
+    from rsl_rl.models import MLPModel
+    from tensordict import TensorDict
+
+    from legged_badminton.envs.base.config import TrainCfg
+
+    with pytest.raises(ConfigError, match=r"train.std_range: expected 0 < min <= init_std \(0.5\) <= max"):
+        TrainCfg(std_range=(0.6, 1.0))
+    cfg = TrainCfg().to_rsl_rl()
+    obs = TensorDict({"policy": torch.zeros(5, 4)}, batch_size=[5])
+    actor = MLPModel(obs, {"actor": ["policy"]}, "actor", 3, **{k: v for k, v in cfg["actor"].items() if k != "class_name"})
+    with torch.no_grad():
+        actor.mlp[-2].bias[3:] = 50.0  # log-std head far beyond the range
+    actor(obs, stochastic_output=True)
+    assert torch.allclose(actor.output_std, torch.full((5, 3), TrainCfg().std_range[1]))

@@ -230,6 +230,9 @@ class TrainCfg:
     critic_hidden_dims: tuple[int, ...] = (512, 256, 128)
     activation: str = "elu"
     init_std: float = 0.5
+    # clamp of the action std (in action units): rsl-rl's default (1e-6, 1e6) let the state-dependent std head run away
+    # to ~4000 in a GPU run of anymal_reach (iteration 186), after which the physics diverged and learning decayed
+    std_range: tuple[float, float] = (0.01, 1.0)
     state_dependent_std: bool = True
     obs_normalization: bool = True
     entropy_coef_decay: float = 0.99993  # per iteration (paper)
@@ -241,12 +244,16 @@ class TrainCfg:
             raise ConfigError(f"train.max_iterations: expected >= 0, got {self.max_iterations}")
         if self.num_steps_per_env < 1:
             raise ConfigError(f"train.num_steps_per_env: expected >= 1, got {self.num_steps_per_env}")
+        lo, hi = self.std_range
+        if not (0 < lo < hi and lo <= self.init_std <= hi):
+            raise ConfigError(f"train.std_range: expected 0 < min <= init_std ({self.init_std}) <= max, got {self.std_range}")
 
     def to_rsl_rl(self) -> dict:
         """The dict that rsl-rl's OnPolicyRunner reads."""
         dist = {
             "class_name": "HeteroscedasticGaussianDistribution" if self.state_dependent_std else "GaussianDistribution",
             "init_std": self.init_std,
+            "std_range": list(self.std_range),
             "std_type": "log" if self.state_dependent_std else "scalar",
         }
         alg = {k: v for k, v in self.algorithm.__dict__.items() if k != "extra"}
