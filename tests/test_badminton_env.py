@@ -44,6 +44,21 @@ def test_training_and_deployment_share_one_perception_implementation():
     pipe = ShuttlePerceptionPipeline()
     assert type(pipe.ekf) is ShuttleEKF
     assert isinstance(env.perception.ekf.flight, ShuttleFlightModel) and isinstance(pipe.ekf.flight, ShuttleFlightModel)
+    # "auto": the compiled EKF step on CUDA only; on the CPU the filter runs eagerly
+    assert env.perception_compiled is False and env.perception.ekf._core_fn == env.perception.ekf._core
+
+
+def test_perception_compile_option_is_checked():
+    import pytest
+
+    from legged_badminton.errors import ConfigError
+
+    spec = get_task("anymal_badminton")
+    cfg = spec.env_cfg()
+    cfg.num_envs = 1
+    cfg.task["perception_compile"] = "yes"
+    with pytest.raises(ConfigError, match=r"env.task.perception_compile: expected 'auto', True or False, got 'yes'"):
+        spec.env_class(cfg, device="cpu")
 
 
 def test_np3o_trains_on_the_arm_current_constraint(tmp_path):

@@ -14,6 +14,7 @@ from __future__ import annotations
 import torch
 
 from legged_badminton.envs.anymal_reach.reach_env import ReachEnv
+from legged_badminton.errors import ConfigError
 from legged_badminton.perception import CameraConfig, SimulatedPerception, TrajectoryPool, TrajectoryPoolConfig
 from legged_badminton.perception.geometry import matrix_to_quat
 from legged_badminton.utils.math import quat_mul, quat_rotate_inv, yaw_from_quat
@@ -32,11 +33,16 @@ class BadmintonEnv(ReachEnv):
                                             device=dev)
         body, tf = self._sites_t["camera"]
         if body != self.base_body:
-            raise ValueError("the camera site must be on the base body")
+            raise ConfigError(f"robot.camera_site: expected a site on the base body "
+                              f"{self.body_names[self.base_body]!r}, got one on {self.body_names[body]!r}")
         mount_q = quat_mul(tf[3:7].cpu(), matrix_to_quat(_SITE_TO_OPTICAL))
         cam = CameraConfig(mount_pos=tuple(tf[:3].tolist()), mount_quat=tuple(mount_q.tolist()),
                            hfov_deg=t["camera_hfov_deg"], vfov_deg=t["camera_vfov_deg"])
-        self.perception = SimulatedPerception(n, device=dev, camera=cam)
+        compile_opt = t.get("perception_compile", "auto")
+        if compile_opt not in ("auto", True, False):
+            raise ConfigError(f"env.task.perception_compile: expected 'auto', True or False, got {compile_opt!r}")
+        self.perception_compiled = torch.device(dev).type == "cuda" if compile_opt == "auto" else compile_opt
+        self.perception = SimulatedPerception(n, device=dev, camera=cam, compile=self.perception_compiled)
         self.track = self.pool.align(torch.zeros(n, dtype=torch.long, device=dev),
                                      torch.full((n,), 1.5, device=dev), torch.full((n,), 1e6, device=dev))
         self.est_intercept_w = torch.zeros(n, 3, device=dev)

@@ -32,6 +32,9 @@ def make_env_cfg() -> EnvCfg:
         "hold_s": 2.0,  # keep the last prediction this long after the shuttle leaves the FOV (paper)
         "camera_hfov_deg": 80.0,
         "camera_vfov_deg": 52.0,
+        # torch.compile the EKF step: "auto" = on CUDA (H200: 1.84 ms eager -> fused 56 kernels; 191 us when
+        # graph-replayed, docs/performance.md), off on the CPU where compiling costs more than it saves
+        "perception_compile": "auto",
     })
     return cfg
 
