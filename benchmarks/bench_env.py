@@ -6,7 +6,9 @@ For each size, in the same process:
   env      : env.step(random actions) - physics (CUDA graph) + actuator kernel + observations, rewards, resets
   physics  : the captured physics graph alone (decimation x [actuator kernel + SolverMuJoCo step])
   solver   : SolverMuJoCo.step alone, ``decimation`` times (a separately captured graph, no actuator kernel)
-Rates are env-steps (control steps) per second, i.e. num_envs x steps / wall time, after warm-up.
+Rates are env-steps (control steps) per second, i.e. num_envs x steps / wall time, after warm-up. Each of the three
+starts from freshly reset envs and sees the same random-action sequence (physics and solver get the same joint
+targets that env.step would set), so all three carry a similar contact load.
 """
 
 from __future__ import annotations
@@ -32,33 +34,20 @@ def _sync(device):
 
 
 def bench_one(spec, num_envs: int, steps: int, device: str) -> dict:
+    """The three rates from the same start (all envs reset) under the same random-action sequence, so that the
+    contact load (standing vs fallen robots, which changes the solver's cost) is alike in all three."""
     cfg = spec.env_cfg()
     cfg.num_envs = num_envs
     t0 = time.time()
     env = spec.env_class(cfg, device=device)
     build_s = time.time() - t0
     gen = torch.Generator(device=device).manual_seed(0)
-
-    def actions():
-        return torch.randn(num_envs, env.num_actions, device=device, generator=gen) * 0.5
-
-    for _ in range(20):
-        env.step(actions())
-    _sync(device)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        env.step(actions())
-    _sync(device)
-    env_rate = num_envs * steps / (time.perf_counter() - t0)
-
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        env.step_physics()
-    _sync(device)
-    phys_rate = num_envs * steps / (time.perf_counter() - t0)
-
-    # solver alone, same model, same substeps
+    acts = torch.randn(steps, num_envs, env.num_actions, device=device, generator=gen) * 0.5
+    all_envs = torch.arange(num_envs, device=device)
     n = cfg.sim.decimation
+
+    def set_targets(k):  # what env.step does before its physics (3 small kernels)
+        env.actuator.target.copy_(env.default_joint_pos + env.action_scale * acts[k])
 
     def solver_only():
         for _ in range(n):
@@ -68,21 +57,35 @@ def bench_one(spec, num_envs: int, steps: int, device: str) -> dict:
             env.state_1.assign(env.state_0)
             env.state_0, env.state_1 = env.state_1, env.state_0
 
-    graph = None
+    solver_graph = None
     if device.startswith("cuda"):
         with env._warp_section():
             with wp.ScopedCapture(device=device) as cap:
                 solver_only()
-        graph = cap.graph
-    _sync(device)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        if graph is not None:
-            wp.capture_launch(graph)
-        else:
-            solver_only()
-    _sync(device)
-    solver_rate = num_envs * steps / (time.perf_counter() - t0)
+        solver_graph = cap.graph
+
+    def run_solver():
+        with env._warp_section():
+            if solver_graph is not None:
+                wp.capture_launch(solver_graph)
+            else:
+                solver_only()
+
+    def timed(one_step):
+        env.reset_idx(all_envs)
+        for k in range(min(20, steps)):  # warm-up from the reset state (not timed)
+            one_step(k)
+        env.reset_idx(all_envs)
+        _sync(device)
+        t = time.perf_counter()
+        for k in range(steps):
+            one_step(k)
+        _sync(device)
+        return num_envs * steps / (time.perf_counter() - t)
+
+    env_rate = timed(lambda k: env.step(acts[k]))
+    phys_rate = timed(lambda k: (set_targets(k), env.step_physics()))
+    solver_rate = timed(lambda k: (set_targets(k), run_solver()))
     mem = torch.cuda.max_memory_allocated() / 2**30 if device.startswith("cuda") else float("nan")
     out = {"num_envs": num_envs, "env_steps_per_s": env_rate, "physics_steps_per_s": phys_rate,
            "solver_steps_per_s": solver_rate, "env_over_physics": phys_rate / env_rate, "build_s": build_s,
