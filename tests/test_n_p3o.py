@@ -395,3 +395,17 @@ def test_multi_gpu_parameter_lists_include_cost_critic():
     assert {id(p) for p in alg.actor.parameters()} <= reduced and {id(p) for p in alg.critic.parameters()} <= reduced
     optimized = {id(p) for group in alg.optimizer.param_groups for p in group["params"]}
     assert reduced == optimized
+
+
+def test_policy_objective_is_normalized_by_one_plus_kappa():
+    """Default: (surrogate + penalty) / (1 + sum kappa); normalize_policy_loss=False gives the paper's plain sum."""
+    alg = make_runner(num_envs=4, steps=2).alg
+    assert alg.normalize_policy_loss
+    alg.kappa = torch.tensor([1.5, 0.5])
+    surrogate, penalty = torch.tensor(0.6), torch.tensor(0.9)
+    torch.testing.assert_close(alg.policy_objective(surrogate, penalty), torch.tensor(1.5 / 3.0))
+    alg.kappa = torch.tensor([0.0, 0.0])
+    torch.testing.assert_close(alg.policy_objective(surrogate, penalty), torch.tensor(1.5))
+    paper = make_runner(num_envs=4, steps=2, normalize_policy_loss=False).alg
+    paper.kappa = torch.tensor([1.5, 0.5])
+    torch.testing.assert_close(paper.policy_objective(surrogate, penalty), torch.tensor(1.5))

@@ -9,7 +9,8 @@ Per constraint i with per-step cost c_i >= 0, budget b_i (allowed average cost p
 * clipped pessimistic cost surrogate: ``L_Ci = E[max(r Â_Ci, clip(r, 1-eps, 1+eps) Â_Ci) - Â_Ci] + viol_i`` per
   mini-batch; the ``- Â_Ci`` (``cost_control_variate``, on by default, not in the paper) has rollout mean 0 and no
   gradient, it removes the mini-batch's sampling noise of ``mean(Â_Ci)`` from the value the relu gate sees;
-* loss = PPO loss + ``sum_i kappa_i relu(L_Ci)`` + ``cost_value_loss_coef`` * cost value loss;
+* loss = (PPO surrogate + ``sum_i kappa_i relu(L_Ci)``) / (1 + ``sum_i kappa_i``) (``normalize_policy_loss``, on by
+  default; the paper has no denominator) - entropy bonus + value losses (``cost_value_loss_coef`` for the cost critic);
 * kappa per update: ``constant``, ``exponential``, ``linear`` (fixed schedules up to ``kappa_max``) or ``adaptive``
   (dual ascent on the rollout's mean cost vs the budget, see ``_step_kappa``).
 
@@ -68,6 +69,7 @@ class NP3O(PPO):
         violation_adv_mean: bool = False,
         cost_control_variate: bool = True,
         entropy_coef_decay: float = 1.0,
+        normalize_policy_loss: bool = True,
         **ppo_kwargs,
     ) -> None:
         k = len(constraint_names)
@@ -129,6 +131,7 @@ class NP3O(PPO):
         self.violation_adv_mean = bool(violation_adv_mean)
         self.cost_control_variate = bool(cost_control_variate)
         self.entropy_coef_decay = entropy_coef_decay
+        self.normalize_policy_loss = bool(normalize_policy_loss)
         self.num_updates = 0
         self.cost_columns: torch.Tensor | None = None
         """Columns of extras["costs"] to enforce when the train cfg selects a subset of the env's constraints."""
@@ -254,6 +257,17 @@ class NP3O(PPO):
         loss_c = surrogate_pess.mean(0) + self.cost_violation
         return (self.kappa * torch.relu(loss_c)).sum(), loss_c
 
+    def policy_objective(self, surrogate_loss: torch.Tensor, penalty: torch.Tensor) -> torch.Tensor:
+        """Reward surrogate plus cost penalty, divided by ``1 + sum_i kappa_i`` if ``normalize_policy_loss``.
+
+        The normalized form (as in PPO-Lagrangian, Ray et al. 2019) is a convex combination of the reward and cost
+        objectives: its scale does not grow with kappa, so the entropy bonus keeps the weight it has next to the
+        reward surrogate in PPO and exploration does not fade as kappa rises. Without it (the paper's form), the
+        policy loss grows with kappa and the entropy bonus counts ``1 + kappa`` times less next to it.
+        """
+        loss = surrogate_loss + penalty
+        return loss / (1.0 + self.kappa.sum()) if self.normalize_policy_loss else loss
+
     def update(self) -> dict[str, float]:
         k = self.num_constraints
         sums = {"value": 0.0, "surrogate": 0.0, "entropy": 0.0, "cost_value": 0.0, "cost_penalty": 0.0}
@@ -291,9 +305,8 @@ class NP3O(PPO):
                 penalty, loss_c = self.cost_penalty(ratio, batch.cost_advantages)
 
                 loss = (
-                    surrogate_loss
+                    self.policy_objective(surrogate_loss, penalty)
                     + self.value_loss_coef * value_loss
-                    + penalty
                     + self.cost_value_loss_coef * cost_value_loss
                     - self.entropy_coef * entropy.mean()
                 )
@@ -473,7 +486,7 @@ class NP3O(PPO):
         N-P3O keys in ``cfg["algorithm"]``: ``constraints`` (names to enforce, default all of the env's),
         ``kappa_schedule``, ``kappa_growth``, ``kappa_ramp_iterations``, ``kappa_lr``, ``kappa_min``,
         ``cost_value_loss_coef``, ``cost_adv_eps``, ``violation_adv_mean``, ``cost_control_variate``,
-        ``entropy_coef_decay``. ``cfg["cost_critic"]`` (optional) configures the cost critic model like
+        ``entropy_coef_decay``, ``normalize_policy_loss``. ``cfg["cost_critic"]`` (optional) configures the cost critic model like
         ``cfg["critic"]`` (default: the critic's config); it reads the ``cost_critic`` obs set, default the critic's.
         """
         alg_class, alg_cfg = resolve_class(cfg["algorithm"])
