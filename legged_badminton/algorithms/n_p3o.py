@@ -261,9 +261,9 @@ class NP3O(PPO):
         """Reward surrogate plus cost penalty, divided by ``1 + sum_i kappa_i`` if ``normalize_policy_loss``.
 
         The normalized form (as in PPO-Lagrangian, Ray et al. 2019) is a convex combination of the reward and cost
-        objectives: its scale does not grow with kappa, so the entropy bonus keeps the weight it has next to the
-        reward surrogate in PPO and exploration does not fade as kappa rises. Without it (the paper's form), the
-        policy loss grows with kappa and the entropy bonus counts ``1 + kappa`` times less next to it.
+        objectives: its scale does not grow with kappa, so the entropy bonus keeps the weight next to the policy
+        objective that it has in PPO, and exploration does not fade as kappa rises. Without it (the paper's form),
+        the policy loss grows with kappa and the entropy bonus counts ``1 + kappa`` times less next to it.
         """
         loss = surrogate_loss + penalty
         return loss / (1.0 + self.kappa.sum()) if self.normalize_policy_loss else loss
