@@ -75,3 +75,18 @@ def test_np3o_trains_on_the_arm_current_constraint(tmp_path):
     assert (tmp_path / "model_0.pt").exists()
     ckpt = torch.load(tmp_path / "model_0.pt", weights_only=False)
     assert any("cost" in k for k in ckpt), list(ckpt)
+
+
+def test_diverged_world_costs_are_dropped():
+    """A NaN world must not reach N-P3O's cost storage: its costs are zeroed like its rewards (hinge cost: an
+    indicator would turn NaN into 0 by itself)."""
+    spec = get_task("anymal_badminton")
+    cfg = spec.env_cfg()
+    cfg.num_envs, cfg.domain_rand.push_interval_s, cfg.task["pool_size"] = 2, None, 256
+    cfg.constraints["arm_current"].cost_type = "hinge"
+    env = spec.env_class(cfg, device="cpu")
+    env.joint_qd_all[1, 10] = float("nan")
+    _, rew, done, extras = env.step(torch.zeros(2, env.num_actions))
+    assert done.tolist() == [False, True]
+    assert torch.isfinite(extras["costs"]).all() and torch.isfinite(rew).all()
+    assert extras["costs"][1].abs().sum() == 0

@@ -391,7 +391,8 @@ class LeggedEnv:
         self._compute_rewards()
         self.extras = {"time_outs": self.time_out_buf.clone(), "log": self._task_log()}
         if self.constraint_manager is not None:
-            self.costs = self.constraint_manager.compute(self)
+            # like its rewards, a diverged world's costs are meaningless (and may be NaN): drop them
+            self.costs = torch.where(self.diverged[:, None], 0.0, self.constraint_manager.compute(self))
             self.extras["costs"] = self.costs
             self.extras["log"].update(self.constraint_manager.log_dict())
         env_ids = self.reset_buf.nonzero(as_tuple=False).flatten()
