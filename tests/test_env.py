@@ -131,9 +131,13 @@ def test_diverged_world_terminates_earns_only_the_penalty_and_resets():
     assert rew[1:].tolist() == pytest.approx([term_penalty, term_penalty])
     assert torch.isfinite(rew).all()
     assert float(extras["episode"]["Episode_Termination/diverged"]) == 1.0
+    for group in ("policy", "critic"):  # nothing of the diverged step reaches the observation normalizers
+        assert torch.isfinite(env.obs_buf[group]).all()
+    assert float(env.arm_current[1:].abs().max()) == 0.0  # the actuator outputs were reset with the worlds
     for _ in range(5):  # reset cleared the solver's warm start: the worlds step on normally
-        _, rew, done, _ = env.step(zero)
+        obs, rew, done, _ = env.step(zero)
         assert torch.isfinite(env.joint_qd_all).all() and torch.isfinite(rew).all() and not done.any()
+        assert torch.isfinite(obs["critic"]).all() and float(obs["critic"].abs().max()) < 50
 
 
 def test_only_the_legs_touch_the_terrain(reach_env):
@@ -150,6 +154,25 @@ def test_only_the_legs_touch_the_terrain(reach_env):
     names = {"_".join(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b).split("_")[-2:]) for b in touching}
     assert names == {f"{leg}_{part}" for leg in ("LF", "RF", "LH", "RH") for part in ("THIGH", "SHANK")}
     assert len(reach_env.terrain_collision_shapes) == 12  # thigh box, shank capsule, foot sphere per leg
+
+
+def test_arm_on_the_floor_is_penalized_by_the_probes(reach_env):
+    """The arm makes no heightfield contacts, so the probes must see it: every arm link carries penalized probe points,
+    and a probe point pushed below the floor counts."""
+    env = reach_env
+    watched = {env.body_names[b] for b in env._probe_penalized_body.tolist()}
+    assert {"shoulder", "upperarm", "elbow", "forearm", "wrist_1", "wrist_2"} <= watched
+    pts = env._probe_penalized_pts.clone()
+    before = env.probe_contacts("penalized")
+    forearm = [i for i, b in enumerate(env._probe_penalized_body.tolist()) if env.body_names[b] == "forearm"]
+    from legged_badminton.utils.math import quat_rotate_inv
+
+    bq = env.body_q[0, env.body_names.index("forearm")]
+    try:  # one forearm probe point moved 3 m straight down (world frame) ends below the floor
+        env._probe_penalized_pts[forearm[0]] = pts[forearm[0]] + quat_rotate_inv(bq[3:7], torch.tensor([0.0, 0.0, -3.0]))
+        assert float(env.probe_contacts("penalized")[0]) == float(before[0]) + 1
+    finally:
+        env._probe_penalized_pts.copy_(pts)
 
 
 def test_terrain_collision_pattern_naming_no_body_fails():

@@ -47,6 +47,16 @@ def test_arm_current_term_on_fake_env():
     torch.testing.assert_close(arm_current_cost(env), env.arm_current.abs())
 
 
+def test_log_skips_invalid_envs():
+    """log_dict(valid=...): a diverged world (NaN current) counts neither in the max nor in the violation rate."""
+    env = SimpleNamespace(arm_current=torch.tensor([2.0, float("nan"), 8.5, 3.0]))
+    mgr = ConstraintManager({"arm_current": arm_current_constraint(cost_type="hinge")}, num_envs=4)
+    mgr.compute(env)
+    log = mgr.log_dict(valid=torch.tensor([True, False, True, True]))
+    assert float(log["Constraint/arm_current/value_max"]) == 8.5
+    assert float(log["Constraint/arm_current/violation_rate"]) == pytest.approx(1 / 3)
+
+
 def test_arm_current_term_needs_env_attribute():
     with pytest.raises(InputError, match="arm_current"):
         arm_current_cost(SimpleNamespace())

@@ -184,12 +184,18 @@ class ConstraintManager:
         self.costs = torch.where(self._is_hinge, hinge, indicator)
         return self.costs
 
-    def log_dict(self) -> dict[str, torch.Tensor]:
-        """Per-term statistics of the last step for ``extras["log"]`` (keys with '/' are logged verbatim)."""
+    def log_dict(self, valid: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Per-term statistics of the last step for ``extras["log"]`` (keys with '/' are logged verbatim).
+        ``valid`` (num_envs,) bool: the envs to count (the env passes the worlds whose physics did not diverge)."""
         out: dict[str, torch.Tensor] = {}
+        values, costs = self.values, self.costs
+        if valid is not None:
+            values = torch.where(valid[:, None], values, torch.full_like(values, -torch.inf))
+            costs = torch.where(valid[:, None], costs, torch.zeros_like(costs))
+        n = valid.sum().clamp(min=1) if valid is not None else self.num_envs
         for j, name in enumerate(self.names):
-            out[f"Constraint/{name}/value_max"] = self.values[:, j].max()
-            out[f"Constraint/{name}/violation_rate"] = (self.costs[:, j] > 0).float().mean()
+            out[f"Constraint/{name}/value_max"] = values[:, j].max()
+            out[f"Constraint/{name}/violation_rate"] = (costs[:, j] > 0).float().sum() / n
         return out
 
 

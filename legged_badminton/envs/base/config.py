@@ -188,7 +188,8 @@ def anymal_dynaarm_robot() -> RobotCfg:
         },
         actuators={"legs": anydrive_legs(), "arm": dynaarm()},
         termination_contact_bodies=["base"],
-        penalized_contact_bodies=[".._THIGH", ".._SHANK"],
+        # the arm makes no heightfield contacts (below), so its ground contact is penalized through the probes
+        penalized_contact_bodies=[".._THIGH", ".._SHANK", "shoulder", "upperarm", "elbow", "forearm", "wrist_1", "wrist_2"],
         # the legs carry the robot; a base contact ends the episode anyway and the arm is above the knees
         terrain_collision_bodies=[".._THIGH", ".._SHANK"],
     )

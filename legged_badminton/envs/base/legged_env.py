@@ -394,7 +394,7 @@ class LeggedEnv:
             # like its rewards, a diverged world's costs are meaningless (and may be NaN): drop them
             self.costs = torch.where(self.diverged[:, None], 0.0, self.constraint_manager.compute(self))
             self.extras["costs"] = self.costs
-            self.extras["log"].update(self.constraint_manager.log_dict())
+            self.extras["log"].update(self.constraint_manager.log_dict(valid=~self.diverged))
         env_ids = self.reset_buf.nonzero(as_tuple=False).flatten()
         if len(env_ids) > 0:
             self.extras["episode"] = self._episode_log(env_ids)
@@ -528,12 +528,15 @@ class LeggedEnv:
         self.joint_qd_all[env_ids] = 0.0
         mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         mask[env_ids] = True
+        world_mask = self._world_mask(mask)  # torch work before the section, so Warp is ordered after it
         with self._warp_section():
             # the solver's warm start and applied forces of these worlds are stale (or NaN after a divergence)
-            self.solver.reset(self.state_0, world_mask=wp.from_torch(self._world_mask(mask), dtype=wp.bool),
-                              flags=0)
+            self.solver.reset(self.state_0, world_mask=wp.from_torch(world_mask, dtype=wp.bool), flags=0)
             newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0,
                            mask=wp.from_torch(mask, dtype=wp.bool))
+        # the actuator outputs still hold the last step's (observed: arm current, torques; NaN after a divergence)
+        for buf in (self.actuator.tau_motor, self.actuator.omega_motor, self.actuator.tau_joint, self.actuator.current):
+            buf[env_ids] = 0.0
         self.actions[env_ids] = 0.0
         self.last_actions[env_ids] = 0.0
         self.last_joint_vel[env_ids] = 0.0
@@ -555,6 +558,10 @@ class LeggedEnv:
                     x = torch.clamp(x, -term.clip, term.clip)
                 parts.append(x.reshape(self.num_envs, -1))
             groups[gname] = torch.cat(parts, dim=-1)
+            # backstop: a world that diverged this step was reset above, but no non-finite value of it may reach the
+            # running observation normalizers (one NaN there poisons every env, and every rank)
+            groups[gname] = torch.where(self.diverged[:, None], torch.nan_to_num(groups[gname], 0.0, 0.0, 0.0),
+                                        groups[gname])
         self.obs_buf = TensorDict(groups, batch_size=[self.num_envs], device=self.device)
 
     # ------------------------------------------------------------------------------------------------ hooks
