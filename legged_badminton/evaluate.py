@@ -1,7 +1,8 @@
 """Evaluation of a trained policy with the project's own metrics.
 
 ``evaluate_policy(env, policy, num_steps)`` rolls the deterministic policy and collects the per-swing reach errors
-that the reach task reports; the success criterion is the task's ``success_radius`` (0.1 m) at the commanded time.
+that the reach task reports (``env.swing_results()``); the success criterion is the task's ``success_radius``
+(0.1 m) at the commanded time.
 CLI: ``python -m legged_badminton.evaluate --task anymal_reach [--load_run R] [--num_envs N] [--steps S]``.
 """
 
@@ -19,9 +20,8 @@ def evaluate_policy(env, policy, num_steps: int, on_step=None) -> dict:
     obs = env.get_observations()
     for i in range(num_steps):
         obs, _, dones, extras = env.step(policy(obs))
-        log = extras.get("episode", extras.get("log", {}))
-        if "Task/reach_error" in log:
-            errors.append(log["Task/reach_error"].flatten().cpu())
+        if hasattr(env, "swing_results"):
+            errors.append(env.swing_results().flatten().cpu())
         terminated += int((dones & ~extras["time_outs"]).sum())
         episodes += int(dones.sum())
         if on_step is not None:

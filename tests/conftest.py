@@ -14,6 +14,7 @@ def small_reach_cfg(num_envs=2, **task):
     cfg = get_task("anymal_reach").env_cfg()
     cfg.num_envs = num_envs
     cfg.domain_rand.push_interval_s = None
+    cfg.log_interval = 1  # statistics emitted every step (the tests read them right after the event)
     cfg.task.update(task)
     return cfg
 

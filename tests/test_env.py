@@ -67,8 +67,11 @@ def test_swing_reward_fires_once_at_commanded_time():
     for i in range(8):
         _, _, _, extras = env.step(torch.zeros(2, env.num_actions))
         fired.append(bool(env.swing_event.any()))
-        if "Task/reach_error" in extras.get("log", {}):
-            assert extras["log"]["Task/reach_error"].numel() == 2
+        if env.swing_event.any():
+            assert env.swing_results().numel() == 2
+            assert extras["episode"]["Task/reach_error"] == pytest.approx(float(env.swing_error.mean()))
+        else:
+            assert "Task/reach_error" not in extras.get("episode", {})
     # swing time 0.05 s = 5 control steps; the next target is commanded 5 steps later again
     assert fired == [False, False, False, False, True, False, False, False]
     # single-step reward: ee_pos_tracking contributes only on that step, weight x dt x 1/(1+e/sigma)
@@ -206,3 +209,27 @@ def test_graph_replay_matches_eager_stepping():
     (q_graph, i_graph), (q_eager, i_eager) = rollout("always"), rollout("never")
     torch.testing.assert_close(q_graph, q_eager, rtol=0, atol=1e-5)
     torch.testing.assert_close(i_graph, i_eager, rtol=1e-4, atol=1e-5)
+
+
+def test_statistics_emitted_every_log_interval_steps():
+    cfg = small_reach_cfg(num_envs=2)
+    cfg.episode_length_s = 0.03  # 3 steps: both envs time out at steps 3 and 6
+    cfg.log_interval = 4
+    env = get_task("anymal_reach").env_class(cfg, device="cpu")
+    seen = []
+    for i in range(1, 9):
+        _, _, done, extras = env.step(torch.zeros(2, env.num_actions))
+        seen.append("episode" in extras)
+        if i == 4:  # the episodes that ended at step 3, both by time-out
+            assert float(extras["episode"]["Episode_Termination/time_out"]) == 1.0
+            assert float(extras["episode"]["Episode_Reward/torques"]) < 0
+    assert seen == [False, False, False, True, False, False, False, True]
+
+
+def test_log_interval_validated():
+    from legged_badminton.errors import ConfigError
+
+    cfg = small_reach_cfg(num_envs=1)
+    cfg.log_interval = 0
+    with pytest.raises(ConfigError, match="log_interval"):
+        cfg.validate()

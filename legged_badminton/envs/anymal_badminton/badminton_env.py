@@ -60,10 +60,15 @@ class BadmintonEnv(ReachEnv):
         """A clock that never goes back (the EKF needs increasing time; episode time restarts on reset)."""
         return self.common_step_counter * self.dt
 
-    def _sample_targets(self, env_ids: torch.Tensor) -> None:
+    def _sample_targets(self, mask: torch.Tensor) -> None:
         """Reach target + swing time as in anymal_reach, then a shuttle trajectory that passes through it."""
-        super()._sample_targets(env_ids)
-        if len(env_ids) == 0 or not hasattr(self, "pool"):
+        super()._sample_targets(mask)
+        if not hasattr(self, "pool"):
+            return
+        # the trajectory pool and the filter reset work on index lists (a host read; this task is not the
+        # throughput benchmark's)
+        env_ids = mask.nonzero(as_tuple=False).flatten()
+        if len(env_ids) == 0:
             return
         height = self.target_pos_w[env_ids, 2]
         idx = self.pool.sample_for_height(height, self._gen)
@@ -78,9 +83,9 @@ class BadmintonEnv(ReachEnv):
         self.perception.reset(env_ids)
         self.est_valid[env_ids] = False
 
-    def _task_reset(self, env_ids: torch.Tensor) -> None:
-        super()._task_reset(env_ids)
-        self.est_valid[env_ids] = False
+    def _task_reset(self, mask: torch.Tensor) -> None:
+        super()._task_reset(mask)
+        self.est_valid.masked_fill_(mask, False)
 
     def _task_post_physics(self) -> None:
         now = self.sim_time
@@ -99,13 +104,11 @@ class BadmintonEnv(ReachEnv):
         self.est_valid = (self.est_valid | fresh) & (now - self.est_time <= self.cfg.task["hold_s"]) & self.has_target
         super()._task_post_physics()
 
-    def _task_log(self) -> dict:
-        log = super()._task_log()
-        log["Perception/detection_rate"] = self.detected[self.has_target].float() if bool(self.has_target.any()) else torch.zeros(0)
-        err = torch.norm(self.est_intercept_w - self.target_pos_w, dim=-1)[self.est_valid]
-        if err.numel():
-            log["Perception/interception_error"] = err
-        return log
+    def _task_log(self, stats) -> None:
+        super()._task_log(stats)
+        stats.add_mean("Perception/detection_rate", self.detected, self.has_target)
+        stats.add_mean("Perception/interception_error", torch.norm(self.est_intercept_w - self.target_pos_w, dim=-1),
+                       self.est_valid)
 
 
 # observation terms

@@ -30,55 +30,51 @@ class ReachEnv(LeggedEnv):
                         for k in ("target_x", "target_y", "target_z", "swing_time")}
 
     # ---------------------------------------------------------------------------------------------- commands
-    def _sample_targets(self, env_ids: torch.Tensor) -> None:
-        """New target in the robot's yaw frame at its current position, swing time ahead of now."""
-        k = len(env_ids)
-        if k == 0:
-            return
-        r = self._ranges
+    def _sample_targets(self, mask: torch.Tensor) -> None:
+        """New target for the envs where ``mask`` is set: in the robot's yaw frame at its current position, swing
+        time ahead of now (drawn for every env and selected by the mask: no host read)."""
+        n, r = self.num_envs, self._ranges
 
         def u(rng):
-            return rng[0] + (rng[1] - rng[0]) * torch.rand(k, device=self.device, generator=self.torch_gen)
+            return rng[0] + (rng[1] - rng[0]) * torch.rand(n, device=self.device, generator=self.torch_gen)
 
-        local = torch.stack([u(r["target_x"]), u(r["target_y"]), torch.zeros(k, device=self.device)], -1)
-        yaw_q = quat_from_yaw(yaw_from_quat(self.base_quat[env_ids]))
-        p = self.base_pos[env_ids] + quat_rotate(yaw_q, local)
+        local = torch.stack([u(r["target_x"]), u(r["target_y"]), torch.zeros(n, device=self.device)], -1)
+        yaw_q = quat_from_yaw(yaw_from_quat(self.base_quat))
+        p = self.base_pos + quat_rotate(yaw_q, local)
         p[:, 2] = self.terrain_height(p[:, :2]) + u(r["target_z"])
-        self.target_pos_w[env_ids] = p
+        self.target_pos_w.copy_(torch.where(mask[:, None], p, self.target_pos_w))
         steps = torch.round(u(r["swing_time"]) / self.dt).long().clamp(min=1)
-        self.swing_step[env_ids] = self.episode_length_buf[env_ids] + steps
+        self.swing_step.copy_(torch.where(mask, self.episode_length_buf + steps, self.swing_step))
 
-    def _task_reset(self, env_ids: torch.Tensor) -> None:
-        k = len(env_ids)
-        standing = torch.rand(k, device=self.device, generator=self.torch_gen) < self.cfg.task["standing_ratio"]
-        self.standing_env[env_ids] = standing
-        self.has_target[env_ids] = ~standing
-        self.targets_remaining[env_ids] = torch.where(standing, 0.0, float(self.cfg.task["targets_per_episode"]))
-        self.swing_event[env_ids] = False
-        self._sample_targets(env_ids)
+    def _task_reset(self, mask: torch.Tensor) -> None:
+        standing = torch.rand(self.num_envs, device=self.device, generator=self.torch_gen) < self.cfg.task["standing_ratio"]
+        self.standing_env.copy_(torch.where(mask, standing, self.standing_env))
+        self.has_target.copy_(torch.where(mask, ~standing, self.has_target))
+        self.targets_remaining.copy_(torch.where(
+            mask, torch.where(standing, 0.0, float(self.cfg.task["targets_per_episode"])), self.targets_remaining))
+        self.swing_event = self.swing_event & ~mask  # a new tensor: the step's swings stay readable (swing_results)
+        self._sample_targets(mask)
 
     def _task_post_physics(self) -> None:
         # a swing time already in the past (the runner randomizes episode_length_buf at start): re-command
-        missed = (self.has_target & (self.swing_step < self.episode_length_buf)).nonzero(as_tuple=False).flatten()
-        if len(missed) > 0:
-            self._sample_targets(missed)
+        self._sample_targets(self.has_target & (self.swing_step < self.episode_length_buf))
         self.swing_event = self.has_target & (self.episode_length_buf == self.swing_step)
         self.swing_error = torch.norm(self.ee_pos_w - self.target_pos_w, dim=-1)
-        done_ids = self.swing_event.nonzero(as_tuple=False).flatten()
-        if len(done_ids) > 0:
-            self.targets_remaining[done_ids] -= 1
-            self._swing_errors_step = self.swing_error[done_ids]
-            more = done_ids[self.targets_remaining[done_ids] > 0]
-            self.has_target[done_ids[self.targets_remaining[done_ids] <= 0]] = False
-            self._sample_targets(more)
-        else:
-            self._swing_errors_step = None
+        self.targets_remaining -= self.swing_event.float()
+        last = self.swing_event & (self.targets_remaining <= 0)
+        self.has_target &= ~last
+        self._sample_targets(self.swing_event & ~last)
 
-    def _task_log(self) -> dict:
-        if self._swing_errors_step is None:
-            return {}
-        e = self._swing_errors_step
-        return {"Task/reach_error": e, "Task/success_rate": (e < self.cfg.task["success_radius"]).float()}
+    def _task_log(self, stats) -> None:
+        self._step_swings = (self.swing_error, self.swing_event)  # before this step's resets
+        stats.add_mean("Task/reach_error", self.swing_error, self.swing_event)
+        stats.add_mean("Task/success_rate", self.swing_error < self.cfg.task["success_radius"], self.swing_event)
+
+    def swing_results(self) -> torch.Tensor:
+        """Reach errors [m] of the swings of this step (the sweet spot's distance to the target at the commanded
+        time), for evaluation; reading them synchronizes with the device."""
+        err, event = getattr(self, "_step_swings", (self.swing_error, self.swing_event))
+        return err[event]
 
     # ---------------------------------------------------------------------------------------------- terms
     def time_to_swing(self) -> torch.Tensor:

@@ -137,6 +137,9 @@ class EnvCfg:
     divergence_joint_vel: float = 100.0
     divergence_base_vel: float = 20.0
     task: dict[str, Any] = field(default_factory=dict)  # task-specific settings (command ranges, ...)
+    # logging statistics (episode sums, task events) accumulate on the device and are emitted as
+    # ``extras["episode"]`` every this many steps (one host read each time instead of one per step)
+    log_interval: int = 24
 
     def __post_init__(self):
         self.validate()
@@ -153,6 +156,8 @@ class EnvCfg:
             raise ConfigError(f"env.sim.decimation: expected an integer >= 1, got {self.sim.decimation!r}")
         if not self.episode_length_s > self.sim.control_dt:
             raise ConfigError(f"env.episode_length_s: expected > control dt {self.sim.control_dt}, got {self.episode_length_s}")
+        if not (isinstance(self.log_interval, int) and self.log_interval >= 1):
+            raise ConfigError(f"env.log_interval: expected an integer >= 1 (steps), got {self.log_interval!r}")
         if not (self.divergence_joint_vel > 0 and self.divergence_base_vel > 0):
             raise ConfigError(f"env.divergence_joint_vel / divergence_base_vel: expected > 0, got "
                               f"{self.divergence_joint_vel} / {self.divergence_base_vel}")

@@ -28,6 +28,7 @@ from legged_badminton.envs.base.config import EnvCfg
 from legged_badminton.errors import ConfigError
 from legged_badminton.utils.joints import resolve_joint_values
 from legged_badminton.utils.math import quat_mul, quat_rotate, quat_rotate_inv
+from legged_badminton.utils.stats import StepStats
 
 wp.config.quiet = True
 
@@ -67,7 +68,7 @@ class LeggedEnv:
         self._build_buffers()
         self._build_managers()
         self._build_solver()
-        self.reset_idx(torch.arange(self.num_envs, device=self.device))
+        self._reset_envs(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
         self._compute_observations()
 
     # ------------------------------------------------------------------------------------------------ building
@@ -253,6 +254,12 @@ class LeggedEnv:
         self._body_com = wp.to_torch(self.model.body_com).view(n, self.bodies_per_world, 3)
         self.q_index = torch.as_tensor(self._q_index, device=dev)
         self.qd_index = torch.as_tensor(self._qd_index, device=dev)
+        # actuated coordinates as a slice where they are contiguous (a view: no gather per step)
+        self._q_sel, self._qd_sel = _as_slice(self._q_index) or self.q_index, _as_slice(self._qd_index) or self.qd_index
+        self.reset_noise = torch.as_tensor(self.reset_noise_np, **f32)
+        self._init_offset = torch.tensor([0.0, 0.0, self.cfg.robot.init_height], **f32)
+        self._quat_identity = torch.tensor([0.0, 0.0, 0.0, 1.0], **f32)
+        self.stats = StepStats(dev)
         self.default_joint_pos = torch.as_tensor(self.default_joint_pos_np, **f32)
         self.action_scale = torch.as_tensor(self.action_scale_np, **f32)
         self.soft_joint_limits = torch.as_tensor(self.soft_limits_np, **f32)
@@ -377,6 +384,8 @@ class LeggedEnv:
         return self.obs_buf
 
     def step(self, actions: torch.Tensor):
+        # No host read in here (except every ``log_interval`` steps): the CPU queues the torch work while the GPU
+        # still runs the physics graph. Resets are therefore masked over all envs, never index lists.
         self.last_actions.copy_(self.actions)
         self.last_joint_vel.copy_(self.joint_vel)
         self.actions.copy_(torch.clamp(actions, -100.0, 100.0))
@@ -389,25 +398,32 @@ class LeggedEnv:
         self._task_post_physics()
         self._check_termination()
         self._compute_rewards()
-        self.extras = {"time_outs": self.time_out_buf.clone(), "log": self._task_log()}
+        self.extras = {"time_outs": self.time_out_buf.clone()}
+        self._task_log(self.stats)
         if self.constraint_manager is not None:
             # like its rewards, a diverged world's costs are meaningless (and may be NaN): drop them
             self.costs = torch.where(self.diverged[:, None], 0.0, self.constraint_manager.compute(self))
             self.extras["costs"] = self.costs
-            self.extras["log"].update(self.constraint_manager.log_dict(valid=~self.diverged))
-        env_ids = self.reset_buf.nonzero(as_tuple=False).flatten()
-        if len(env_ids) > 0:
-            self.extras["episode"] = self._episode_log(env_ids)
-            self.extras["episode"].update(self.extras.pop("log"))
-            self.reset_idx(env_ids)
+            for k, v in self.constraint_manager.log_dict(valid=~self.diverged).items():
+                if k.endswith("_max"):
+                    self.stats.add_max(k, v)
+                else:
+                    self.stats.add_mean(k, v)
+        done = self.reset_buf
+        self._log_episodes(done)
+        self._reset_envs(done)
+        if self.common_step_counter % self.cfg.log_interval == 0:
+            episode = self.stats.emit()
+            if episode:
+                self.extras["episode"] = episode
         self._compute_observations()
-        return self.obs_buf, self.rew_buf, self.reset_buf.clone(), self.extras
+        return self.obs_buf, self.rew_buf, done.clone(), self.extras
 
     # ------------------------------------------------------------------------------------------------ state
     def _refresh(self) -> None:
         """Derived quantities from the state views (no copies of the physics state)."""
-        self.joint_pos = self.joint_q_all[:, self.q_index]
-        self.joint_vel = self.joint_qd_all[:, self.qd_index]
+        self.joint_pos = self.joint_q_all[:, self._q_sel]
+        self.joint_vel = self.joint_qd_all[:, self._qd_sel]
         bq = self.body_q[:, self.base_body]
         self.base_pos, self.base_quat = bq[:, :3], bq[:, 3:7]
         bqd = self.body_qd[:, self.base_body]
@@ -486,7 +502,7 @@ class LeggedEnv:
         c = self.cfg
         jv, bv = self.joint_qd_all, self.base_lin_vel_w
         bad = ~torch.isfinite(self.joint_q_all).all(dim=1) | ~torch.isfinite(jv).all(dim=1)
-        bad |= (jv[:, self.qd_index].abs() > c.divergence_joint_vel).any(dim=1)
+        bad |= (jv[:, self._qd_sel].abs() > c.divergence_joint_vel).any(dim=1)
         if self.has_floating_base:
             bad |= ~(bv.norm(dim=1) <= c.divergence_base_vel)  # also catches NaN
         return bad
@@ -501,49 +517,49 @@ class LeggedEnv:
             self.rew_buf += r
             self.episode_sums[name] += r
 
-    def _episode_log(self, env_ids: torch.Tensor) -> dict:
-        out = {}
+    def _log_episodes(self, done: torch.Tensor) -> None:
+        """Episode statistics of the envs that end now (mask), accumulated for the next emission; sums cleared."""
         for name, s in self.episode_sums.items():
-            out[f"Episode_Reward/{name}"] = s[env_ids].mean() / self.cfg.episode_length_s
-            s[env_ids] = 0.0
-        out["Episode_Termination/terminated"] = self.terminated[env_ids].float().mean()
-        out["Episode_Termination/time_out"] = self.time_out_buf[env_ids].float().mean()
-        out["Episode_Termination/diverged"] = self.diverged[env_ids].float().mean()
-        return out
+            self.stats.add_mean(f"Episode_Reward/{name}", s / self.cfg.episode_length_s, done)
+            s.masked_fill_(done, 0.0)
+        self.stats.add_mean("Episode_Termination/terminated", self.terminated, done)
+        self.stats.add_mean("Episode_Termination/time_out", self.time_out_buf, done)
+        self.stats.add_mean("Episode_Termination/diverged", self.diverged, done)
 
     def reset_idx(self, env_ids: torch.Tensor) -> None:
-        """Reset the given envs: base at its origin, joints at default + U(-noise, noise), zero velocity."""
-        if len(env_ids) == 0:
-            return
-        k = len(env_ids)
-        noise = (torch.rand(k, self.num_actions, device=self.device, generator=self.torch_gen) * 2 - 1)
-        q = self.default_joint_pos + noise * torch.as_tensor(self.reset_noise_np, device=self.device, dtype=torch.float32)
-        q = torch.clamp(q, self.soft_joint_limits[:, 0], self.soft_joint_limits[:, 1])
-        jq = self.joint_q_all
-        jq[env_ids[:, None], self.q_index[None, :]] = q
-        if self.has_floating_base:
-            jq[env_ids, 0:3] = self.env_origins[env_ids] + torch.tensor([0.0, 0.0, self.cfg.robot.init_height],
-                                                                        device=self.device)
-            jq[env_ids, 3:7] = torch.tensor([0.0, 0.0, 0.0, 1.0], device=self.device)
-        self.joint_qd_all[env_ids] = 0.0
+        """Reset the given envs (indices); see :meth:`_reset_envs`."""
         mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
-        mask[env_ids] = True
+        mask[torch.as_tensor(env_ids, device=self.device, dtype=torch.long)] = True
+        self._reset_envs(mask)
+
+    def _reset_envs(self, mask: torch.Tensor) -> None:
+        """Reset the envs where ``mask`` (num_envs,) bool is set: base at its origin, joints at default +
+        U(-noise, noise), zero velocity. Computed for all envs and selected by the mask, so it needs no host read;
+        the random draws are taken for every env (deterministic under the seed)."""
+        n, m1 = self.num_envs, mask[:, None]
+        noise = torch.rand(n, self.num_actions, device=self.device, generator=self.torch_gen) * 2 - 1
+        q = torch.clamp(self.default_joint_pos + noise * self.reset_noise,
+                        self.soft_joint_limits[:, 0], self.soft_joint_limits[:, 1])
+        jq = self.joint_q_all
+        jq[:, self._q_sel] = torch.where(m1, q, jq[:, self._q_sel])
+        if self.has_floating_base:
+            jq[:, 0:3] = torch.where(m1, self.env_origins + self._init_offset, jq[:, 0:3])
+            jq[:, 3:7] = torch.where(m1, self._quat_identity, jq[:, 3:7])
+        self.joint_qd_all.masked_fill_(m1, 0.0)
         world_mask = self._world_mask(mask)  # torch work before the section, so Warp is ordered after it
         with self._warp_section():
             # the solver's warm start and applied forces of these worlds are stale (or NaN after a divergence)
             self.solver.reset(self.state_0, world_mask=wp.from_torch(world_mask, dtype=wp.bool), flags=0)
             newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0,
-                           mask=wp.from_torch(mask, dtype=wp.bool))
+                           mask=wp.from_torch(world_mask[:n], dtype=wp.bool))
         # the actuator outputs still hold the last step's (observed: arm current, torques; NaN after a divergence)
-        for buf in (self.actuator.tau_motor, self.actuator.omega_motor, self.actuator.tau_joint, self.actuator.current):
-            buf[env_ids] = 0.0
-        self.actions[env_ids] = 0.0
-        self.last_actions[env_ids] = 0.0
-        self.last_joint_vel[env_ids] = 0.0
-        self.actuator.target[env_ids] = q
-        self.episode_length_buf[env_ids] = 0
+        for buf in (self.actuator.tau_motor, self.actuator.omega_motor, self.actuator.tau_joint, self.actuator.current,
+                    self.actions, self.last_actions, self.last_joint_vel):
+            buf.masked_fill_(mask.view(-1, *([1] * (buf.dim() - 1))), 0.0)
+        self.actuator.target.copy_(torch.where(m1, q, self.actuator.target))
+        self.episode_length_buf.masked_fill_(mask, 0)
         self._refresh()
-        self._task_reset(env_ids)
+        self._task_reset(mask)
 
     # ------------------------------------------------------------------------------------------------ obs
     def _compute_observations(self) -> None:
@@ -565,17 +581,24 @@ class LeggedEnv:
         self.obs_buf = TensorDict(groups, batch_size=[self.num_envs], device=self.device)
 
     # ------------------------------------------------------------------------------------------------ hooks
-    def _task_reset(self, env_ids: torch.Tensor) -> None:
-        pass
+    def _task_reset(self, mask: torch.Tensor) -> None:
+        """The task's part of a reset of the envs where ``mask`` (num_envs,) bool is set (select, never index)."""
 
     def _task_post_physics(self) -> None:
         pass
 
-    def _task_log(self) -> dict:
-        return {}
+    def _task_log(self, stats: StepStats) -> None:
+        """Add this step's task statistics to ``stats`` (``add_mean(key, values, mask)``)."""
 
     def close(self) -> None:
         pass
+
+
+def _as_slice(idx: list[int]) -> slice | None:
+    """``slice(a, b)`` when ``idx`` is ``a, a+1, ..., b-1``, else None."""
+    if idx and list(idx) == list(range(idx[0], idx[0] + len(idx))):
+        return slice(idx[0], idx[0] + len(idx))
+    return None
 
 
 def _quat_to_mat_np(q) -> np.ndarray:
