@@ -69,6 +69,7 @@ class SimCfg:
     nconmax: int = 48  # contacts per world
     integrator: str = "implicitfast"
     cone: str = "pyramidal"
+    tolerance: float | None = None  # solver early-termination tolerance; None: MuJoCo's default (1e-8)
 
     @property
     def control_dt(self) -> float:
@@ -106,6 +107,9 @@ class RobotCfg:
     # generate heightfield contacts for them: a trunk box on a 0.1 m heightfield makes dozens, which overflow the
     # per-world contact and constraint buffers and destabilize the solver.
     terrain_collision_bodies: list[str] | None = None
+    # the same by collision-shape name (patterns), e.g. only the foot spheres; shapes named here or on a body named
+    # above touch the terrain
+    terrain_collision_shapes: list[str] | None = None
     ee_site: str = "sweet_spot"
     camera_site: str = "camera"
     soft_joint_pos_limit: float = 0.95

@@ -169,20 +169,26 @@ class LeggedEnv:
     TERRAIN_GROUP = 2  # Newton collision group shared by the terrain and the robot shapes allowed to touch it
 
     def _assign_terrain_collision(self, robot) -> int | None:
-        """Put the collision shapes of ``robot.terrain_collision_bodies`` in the terrain's collision group and the
-        other robot shapes in group 1 (positive groups collide only within themselves, so those never touch the
-        terrain). Returns the terrain's group, or None when every shape collides (the builder's defaults)."""
-        patterns = self.cfg.robot.terrain_collision_bodies
-        if patterns is None:
+        """Put the collision shapes of ``robot.terrain_collision_bodies`` / ``terrain_collision_shapes`` in the
+        terrain's collision group and the other robot shapes in group 1 (positive groups collide only within
+        themselves, so those never touch the terrain). Returns the terrain's group, or None when every shape
+        collides (the builder's defaults)."""
+        body_pats, shape_pats = self.cfg.robot.terrain_collision_bodies, self.cfg.robot.terrain_collision_shapes
+        if body_pats is None and shape_pats is None:
             return None
-        bodies = set(self._bodies_matching(patterns, "robot.terrain_collision_bodies"))
+        bodies = set(self._bodies_matching(body_pats or [], "robot.terrain_collision_bodies"))
+        names = [lbl.rsplit("/", 1)[-1] for lbl in robot.shape_label]
+        colliding = [s for s in range(robot.shape_count)
+                     if robot.shape_collision_group[s] != 0 and robot.shape_flags[s] & newton.ShapeFlags.COLLIDE_SHAPES]
+        for p in shape_pats or []:
+            if not any(re.fullmatch(p, names[s]) for s in colliding):
+                raise ConfigError(f"robot.terrain_collision_shapes: pattern {p!r} names no collision shape; "
+                                  f"shapes: {[names[s] for s in colliding]}")
         self.terrain_collision_shapes = []
-        for s in range(robot.shape_count):
-            if robot.shape_collision_group[s] == 0 or not (robot.shape_flags[s] & newton.ShapeFlags.COLLIDE_SHAPES):
-                continue  # visual shapes and sites
-            if robot.shape_body[s] in bodies:
+        for s in colliding:
+            if robot.shape_body[s] in bodies or any(re.fullmatch(p, names[s]) for p in shape_pats or []):
                 robot.shape_collision_group[s] = self.TERRAIN_GROUP
-                self.terrain_collision_shapes.append(robot.shape_label[s].rsplit("/", 1)[-1])
+                self.terrain_collision_shapes.append(names[s])
             else:
                 robot.shape_collision_group[s] = 1
         return self.TERRAIN_GROUP
@@ -331,7 +337,8 @@ class LeggedEnv:
             self._streams = (wp.stream_from_torch(torch.cuda.current_stream(self.device)), wp.get_stream(self.device))
         self.solver = newton.solvers.SolverMuJoCo(
             self.model, solver=s.solver, integrator=s.integrator, cone=s.cone, iterations=s.iterations,
-            ls_iterations=s.ls_iterations, njmax=s.njmax, nconmax=s.nconmax, use_mujoco_contacts=True)
+            ls_iterations=s.ls_iterations, njmax=s.njmax, nconmax=s.nconmax, tolerance=s.tolerance,
+            use_mujoco_contacts=True)
         self.graph = None
         # warm-up step in every mode (kernels load, lazy solver buffers allocate, outside any capture); the reset that
         # follows puts the state back, so graph and eager stepping start from identical solver data
