@@ -41,6 +41,7 @@ JOINT_POWER = 1e-3  # ... and explained power relative to the drive torque power
 FIT_WINDOW = 0.5  # [s] multiple-shooting window for fitting
 EVAL_WINDOW = 1.0  # [s] window for held-out RMSE
 MAX_FIT_WINDOWS = 8
+CV_FOLDS = 4  # at most this many training experiments are held out in turn by ``segment_cv``
 TOP_K = 3
 SCREEN_CUTOFF = 10.0  # [Hz] zero-phase low-pass of the equation-error screen
 
@@ -364,6 +365,46 @@ def windows(data: Data, length: float, heldout: bool) -> np.ndarray:
     return np.array(starts, dtype=int)
 
 
+def fit_windows(data: Data, residual: np.ndarray) -> np.ndarray:
+    """Start samples of the (at most MAX_FIT_WINDOWS) 0.5 s fitting windows in the training split.
+
+    Half where the nominal replay misses the measurement most (a missing effect that acts only in some
+    conditions, e.g. a torque limit in fast swings, shows there), half spread evenly over the training data
+    (so a fit may not buy those at the expense of ordinary motion). Informative = large output error of the
+    nominal, or large equation-error residual (local in time: it shows where an effect acts even when the
+    free-run error of that window stays small)."""
+    n_fit = int(round(FIT_WINDOW / data.dt))
+    fit_starts = windows(data, FIT_WINDOW, heldout=False)
+    if len(fit_starts) <= MAX_FIT_WINDOWS:
+        return fit_starts
+    e_all = window_errors(data, replay_windows(data, [{}], fit_starts, n_fit), fit_starts)[0]
+    r_all = np.stack([np.mean(residual[k:k + n_fit] ** 2, axis=0) for k in fit_starts])
+    score = np.maximum(np.max(e_all / (np.mean(e_all, axis=0) + 1e-18), axis=1),
+                       np.max(r_all / (np.mean(r_all, axis=0) + 1e-18), axis=1))
+    top = list(np.argsort(score)[::-1][:MAX_FIT_WINDOWS // 2])
+    rest = [i for i in range(len(fit_starts)) if i not in top]
+    even = [rest[i] for i in np.linspace(0, len(rest) - 1, MAX_FIT_WINDOWS - len(top)).round().astype(int)]
+    return fit_starts[np.sort(np.array(top + even, dtype=int))]
+
+
+def covering_windows(data: Data, mask: np.ndarray, n: int) -> np.ndarray:
+    """Start samples of n-sample windows that cover every contiguous run of ``mask`` (T,): tiled from the
+    run's start, plus one window ending at the run's end when a tail is left (it overlaps the previous
+    one). Used for the held-out experiment of a cross-validation fold, scored as one unit."""
+    starts: list[int] = []
+    T = len(mask)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(int), [0]])))
+    for a, b in zip(edges[0::2], edges[1::2]):
+        last = min(b, T) - 1 - n  # a window's samples are k0+1 .. k0+n, inside [a, b)
+        if last < a:
+            continue
+        run = list(range(a, last + 1, n))
+        if run[-1] < last:
+            run.append(last)
+        starts += run
+    return np.array(starts, dtype=int)
+
+
 def _bucket(n: int) -> int:
     """World counts are rounded up (padding worlds replay the nominal) so few model sizes get built."""
     if n <= 64:
@@ -375,18 +416,29 @@ def replay_windows(data: Data, params_list: list[dict], starts: np.ndarray, n: i
                    substep_factor: int = 1) -> np.ndarray:
     """Replay windows for every parameter set: (P, W, n, J) measured-frame positions."""
     P, W = len(params_list), len(starts)
-    N = _bucket(P * W)
+    J = len(data.spec.joint_names)
+    return np.stack(replay_sets(data, [(p, starts) for p in params_list], n, substep_factor)).reshape(P, W, n, J)
+
+
+def replay_sets(data: Data, items: list[tuple[dict, np.ndarray]], n: int, substep_factor: int = 1) -> list[np.ndarray]:
+    """One batched replay of several (parameter set, window starts) pairs, each with its own windows (the
+    folds of ``segment_cv``): a list of (W_i, n, J) measured-frame positions."""
+    sizes = [len(st) for _, st in items]
+    tot = int(sum(sizes))
+    N = _bucket(tot)
     rep = data.replay(N, substep_factor)
     J = len(data.spec.joint_names)
     base = null_params(N, J)
-    for i, p in enumerate(params_list):
-        for w in range(W):
-            fx.to_sim(p, base, i * W + w)
+    k = 0
+    for p, st in items:
+        for _ in range(len(st)):
+            fx.to_sim(p, base, k)
+            k += 1
     rep.set_params(base, data.kp, data.kd)
-    k0 = np.concatenate([np.tile(starts, P), np.full(N - P * W, starts[0])])
+    k0 = np.concatenate([np.asarray(st, int) for _, st in items] + [np.full(N - tot, items[0][1][0], int)])
     q0, qd0 = data.q[k0], data.qd[k0]
-    res = rep.run(data.rec.t, data.rec.q_cmd, data.qd_cmd, k0, n, q0, qd0)
-    return res.q[:P * W].reshape(P, W, n, J)
+    q = rep.run(data.rec.t, data.rec.q_cmd, data.qd_cmd, k0, n, q0, qd0).q
+    return np.split(q[:tot], np.cumsum(sizes)[:-1])
 
 
 def window_errors(data: Data, sim_q: np.ndarray, starts: np.ndarray) -> np.ndarray:
@@ -401,35 +453,48 @@ LOG2 = float(np.log(2.0))
 
 
 def evidence(err_base: np.ndarray, err_hyp: np.ndarray, floor_w: np.ndarray, q_base: np.ndarray | None = None,
-             q_hyp: np.ndarray | None = None) -> dict:
+             q_hyp: np.ndarray | None = None, diff: np.ndarray | None = None,
+             units: np.ndarray | None = None) -> dict:
     """Held-out evidence that a hypothesis improves on a base model beyond what numerics could explain.
 
     err_* (W, J): per held-out window and joint mean squared output error; floor_w (W, J): the base model's
     numerical floor (squared time-step error) per window and joint. A term that is not physically present
-    can at best absorb the numerical error of each window, e_h >= e_b - f, so for *any* set of windows the
-    pooled ratio sum(e_b + f) / sum(e_h + f) <= 2. The statistic is that pooled log-ratio over the held-out
-    windows where the hypothesis predicts something different from the base (mean squared difference of
-    the two replays above the window's floor; chosen from the two predictions alone, never from the
-    measurement: an effect that acts only in some conditions, e.g. a torque limit in fast moves, says
-    nothing about the windows where it is inactive, and they would only dilute the ratio). Its lower bound
-    is the smallest pooled log-ratio with any one informative window left out (the improvement may not rest
-    on one window). Accepted when that bound exceeds log 2, the pooled gain exceeds the pooled floor and
-    the overall held-out RMSE improves. Without the replays (q_*), every window counts."""
-    eb, eh = err_base.mean(axis=1), err_hyp.mean(axis=1)
+    can at best absorb the numerical error of each window and joint, e_h >= e_b - f, so for *any* set of
+    (window, joint) elements the pooled ratio sum(e_b + f) / sum(e_h + f) <= 2. The statistic is that pooled
+    log-ratio over the *informative* elements: the held-out windows and joints where the hypothesis
+    predicts something different from the base (mean squared difference of the two replays above that
+    element's floor; chosen from the two predictions alone, never from the measurement: an effect that acts
+    only in some conditions, e.g. a torque limit in fast moves of one joint, says nothing about the windows
+    where it is inactive nor about the joints it does not move, and they would only dilute the ratio). Its
+    lower bound is the smallest pooled log-ratio with any one informative window left out (the improvement
+    may not rest on one window). Accepted when that bound exceeds log 2, the pooled gain exceeds the pooled
+    floor and the overall held-out RMSE improves. Without the replays (q_*) or their mean squared
+    difference (``diff``, (W, J)), every element counts.
+
+    ``units`` (W,) groups windows into the units that are left out one at a time (default: every window is
+    its own unit). Segment cross-validation (``segment_cv``) pools several folds: the windows of one
+    held-out experiment come from one fold's fit and leave together."""
+    W = len(err_base)
     f = floor_w.mean(axis=1)
     if q_base is not None and q_hyp is not None:
-        diff = np.mean((q_hyp - q_base) ** 2, axis=(1, 2))
-        inf_ = diff > f
-    else:
-        inf_ = np.ones(len(eb), bool)
-    n = int(inf_.sum())
-    num, den = eb[inf_] + f[inf_], eh[inf_] + f[inf_]
+        diff = np.mean((q_hyp - q_base) ** 2, axis=1)
+    inf_ = diff > floor_w if diff is not None else np.ones(err_base.shape, bool)  # (W, J)
+    units = np.arange(W) if units is None else np.asarray(units)
+    num = np.sum(np.where(inf_, err_base + floor_w, 0.0), axis=1)  # (W,) sums over informative joints
+    den = np.sum(np.where(inf_, err_hyp + floor_w, 0.0), axis=1)
+    # per unit sums; a unit is informative when any of its elements is
+    uid, uinv = np.unique(units[inf_.any(axis=1)], return_inverse=True)
+    n = len(uid)
+    keep = inf_.any(axis=1)
+    num, den = num[keep], den[keep]
+    num_u, den_u = np.bincount(uinv, num, n), np.bincount(uinv, den, n)
     pooled = float(np.log((num.sum() + 1e-30) / (den.sum() + 1e-30))) if n else 0.0
     if n >= 2:
-        loo = np.log((num.sum() - num + 1e-30) / (den.sum() - den + 1e-30))
+        loo = np.log((num.sum() - num_u + 1e-30) / (den.sum() - den_u + 1e-30))
         lcb = float(loo.min())
     else:
         lcb = -np.inf
+    eb, eh = err_base.mean(axis=1), err_hyp.mean(axis=1)
     base_mse = float(eb.mean())
     gain = float((eb - eh).mean())
     return {"gain": gain, "floor": float(f.mean()), "log_ratio": pooled, "log_ratio_lcb": lcb,
@@ -483,24 +548,9 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
     cands = [n for n in ranked if scr["effects"][n]["score"] > SCREEN_MIN
              and (fx.LIB[n].per_joint is False or scr["effects"][n]["joints"])][:top_k]
     n_fit = int(round(FIT_WINDOW / data.dt))
-    fit_starts = windows(data, FIT_WINDOW, heldout=False)
+    fit_starts = fit_windows(data, scr["residual"])
     if len(fit_starts) == 0:
         raise InputError("recording: no training window of 0.5 s inside one segment; segments too short")
-    if len(fit_starts) > MAX_FIT_WINDOWS:
-        # informative windows: half where the nominal replay misses the measurement most (a missing effect
-        # that acts only in some conditions, e.g. a torque limit in fast swings, shows there), half spread
-        # evenly over the training data (so a fit may not buy those at the expense of ordinary motion)
-        # informative = large output error of the nominal, or large equation-error residual (local in time:
-        # it shows where an effect acts even when the free-run error of that window stays small)
-        e_all = window_errors(data, replay_windows(data, [{}], fit_starts, n_fit), fit_starts)[0]
-        res = scr["residual"]
-        r_all = np.stack([np.mean(res[k:k + n_fit] ** 2, axis=0) for k in fit_starts])
-        score = np.maximum(np.max(e_all / (np.mean(e_all, axis=0) + 1e-18), axis=1),
-                           np.max(r_all / (np.mean(r_all, axis=0) + 1e-18), axis=1))
-        top = list(np.argsort(score)[::-1][:MAX_FIT_WINDOWS // 2])
-        rest = [i for i in range(len(fit_starts)) if i not in top]
-        even = [rest[i] for i in np.linspace(0, len(rest) - 1, MAX_FIT_WINDOWS - len(top)).round().astype(int)]
-        fit_starts = fit_starts[np.sort(np.array(top + even, dtype=int))]
     ev_len = EVAL_WINDOW if len(windows(data, EVAL_WINDOW, True)) >= 4 and len(windows(data, EVAL_WINDOW, False)) else FIT_WINDOW
     ev = {"train": windows(data, ev_len, False), "heldout": windows(data, ev_len, True)}
     if len(ev["heldout"]) == 0 or len(ev["train"]) == 0:
@@ -562,6 +612,90 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
     floor = float(np.mean(floor_w))
     log(f"numerical floor of the nominal replay: RMSE {np.sqrt(floor):.2e} rad")
 
+    def segment_cv(thin: list[str]) -> dict:
+        """Leave-one-experiment-out evidence for the singles ``thin`` (see ``evidence``, ``units``).
+
+        Candidate experiments are the training segments, each scored on windows covering it. Those held out
+        in turn (at most CV_FOLDS, most affected first) are the ones where the single's fit on the whole
+        training split changes the replay by more than the nominal's numerical floor: elsewhere a fold could
+        only give uninformative windows. That choice uses the two predictions alone, never the measurement.
+        Fold f is fitted on the training split without experiment s_f (seed: the screen on that data; same
+        effect and joints; half the CMA-ES generations, the same LM polish; all folds of all singles in
+        lock-step) and scored on s_f. The split's held-out segments stay out of every fold. Units: each
+        held-out window of the split, and each fold's experiment."""
+        tr_segs = [int(x) for x in np.unique(data.seg[~data.heldout])]
+        cover = {sg: covering_windows(data, data.seg == sg, n_fit) for sg in tr_segs}
+        cover = {sg: c for sg, c in cover.items() if len(c)}
+        if not cover:
+            return {}
+        allst = np.concatenate(list(cover.values()))
+        owner = np.concatenate([np.full(len(c), sg) for sg, c in cover.items()])
+        q_all = replay_windows(data, [{}] + [fits[k]["params"] for k in thin], allst, n_fit)
+        q_all2 = replay_windows(data, [{}], allst, n_fit, substep_factor=2)[0]
+        fl_all = np.mean((2 * (q_all[0] - q_all2)) ** 2, axis=1)  # (W, J)
+        real_all = data.q[allst[:, None] + 1 + np.arange(n_fit)[None, :]]
+        eb_all = np.mean((q_all[0] - real_all) ** 2, axis=1)
+        folds = []  # (label, segment)
+        for i, k in enumerate(thin):
+            d_all = np.sum(np.mean((q_all[1 + i] - q_all[0]) ** 2, axis=1), axis=1)
+            act = {sg: float(d_all[owner == sg].sum() / (fl_all[owner == sg].sum() + 1e-30)) for sg in cover}
+            folds += [(k, sg) for sg in sorted(act, key=lambda x: -act[x]) if act[sg] > 1.0][:CV_FOLDS]
+        fst = {}
+        for sg in dict.fromkeys(sg for _, sg in folds):
+            d_s = dataclasses.replace(data, heldout=data.heldout | (data.seg == sg))
+            fst[sg] = (fit_windows(d_s, scr["residual"]), screen(d_s, ee))
+        folds = [(k, sg) for k, sg in folds if len(fst[sg][0])]
+        if not folds:
+            return {}
+        hyps_cv = []
+        for k, sg in folds:
+            h0 = fits[k]["hyp"]
+            h = Hypothesis(dict(h0.effects), J, joint_bounds=dict(h0.joint_bounds))
+            h.seed = {e: dict(fst[sg][1]["effects"][e]["seed"]) for e in h0.effects}
+            hyps_cv.append(h)
+        starts = [fst[sg][0] for _, sg in folds]
+        real = [data.q[st_[:, None] + 1 + np.arange(n_fit)[None, :]] for st_ in starts]
+        q0 = replay_sets(data, [({}, st_) for st_ in starts], n_fit)
+        norms = [np.mean(np.mean((q - r) ** 2, axis=1), axis=0) + 1e-12 for q, r in zip(q0, real)]
+        W = max(len(st_) for st_ in starts)
+
+        def cv_resid(batch):
+            qs = replay_sets(data, [(p, starts[i]) for i, p in batch], n_fit)
+            out = np.zeros((len(batch), W, n_fit * J))
+            for b, ((i, _), q) in enumerate(zip(batch, qs)):
+                out[b, :len(starts[i])] = ((q - real[i]) / np.sqrt(norms[i])).reshape(len(starts[i]), -1)
+            return out
+
+        def cv_cost(batch):
+            qs = replay_sets(data, [(p, starts[i]) for i, p in batch], n_fit)
+            return np.array([np.mean(np.mean((q - real[i]) ** 2, axis=1) / norms[i]) for (i, _), q in zip(batch, qs)])
+
+        res = fit_lockstep(hyps_cv, cv_cost, generations=max(generations // 2, 2), popsize=popsize)
+        if polish_iters > 0:
+            polish(hyps_cv, res, cv_resid, iters=polish_iters)
+        qe = replay_sets(data, [(r["params"], cover[sg]) for r, (_, sg) in zip(res, folds)], n_fit)
+        out = {}
+        for i, k in enumerate(thin):
+            eb, eh, fl = [base_err["heldout"]], [fits[k]["err"]["heldout"]], [floor_w]
+            df, un = [np.mean((fits[k]["q_heldout"] - q_h) ** 2, axis=1)], [np.arange(len(floor_w))]
+            segs = []
+            for f, (kk, sg) in enumerate(folds):
+                if kk != k:
+                    continue
+                m = owner == sg
+                eb.append(eb_all[m])
+                eh.append(np.mean((qe[f] - real_all[m]) ** 2, axis=1))
+                fl.append(fl_all[m])
+                df.append(np.mean((qe[f] - q_all[0][m]) ** 2, axis=1))
+                un.append(np.full(int(m.sum()), len(floor_w) + f))
+                segs.append(int(sg))
+            if not segs:
+                continue
+            e = evidence(np.concatenate(eb), np.concatenate(eh), np.concatenate(fl), diff=np.concatenate(df),
+                         units=np.concatenate(un))
+            out[k] = {**e, "cv_segments": segs, "split_evidence": fits[k]["evidence"]}
+        return out
+
     fits: dict[str, dict] = {}
     singles = [hyp([c]) for c in cands]
     if singles:
@@ -579,6 +713,17 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
         log(f"  {k}: held-out RMSE {fits[k]['evidence']['rmse_base']:.2e} -> {fits[k]['evidence']['rmse_hyp']:.2e}, "
             f"log-ratio LCB {fits[k]['evidence']['log_ratio_lcb']:.2f} vs log 2: "
             f"{'pass' if fits[k]['evidence']['passed'] else 'fail'}")
+    # segment cross-validation for singles the held-out split cannot test: fewer than two held-out windows
+    # where the fit predicts anything different from the nominal (a torque limit reached only in training
+    # experiments). Each training experiment where the fit acts is held out in turn and the effect re-fitted
+    # on the other training experiments; the folds' held-out evidence is pooled with the split's
+    thin = [k for k in labels if fits[k]["evidence"]["windows"] < 2]
+    if thin:
+        for k, ev_cv in segment_cv(thin).items():
+            fits[k]["evidence"] = ev_cv
+            log(f"  {k} (segment cross-validation, held-out experiments {ev_cv['cv_segments']}): "
+                f"{ev_cv['windows']} informative units, pooled log-ratio {ev_cv['log_ratio']:.2f}, "
+                f"LCB {ev_cv['log_ratio_lcb']:.2f} vs log 2: {'pass' if ev_cv['passed'] else 'fail'}")
     order = sorted(labels, key=lambda k: -fits[k]["evidence"]["gain"])
     passed = [k for k in order if fits[k]["evidence"]["passed"]]
     selected_label = passed[0] if passed else None
@@ -680,7 +825,8 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
     if selected_label:
         f = fits[selected_label]
         final_params = f["params"]
-        for eff, joints in f["hyp"].effects.items():
+        for eff in contribution_order(f):
+            joints = f["hyp"].effects[eff]
             jn = [spec.joint_names[j] for j in joints] if fx.LIB[eff].per_joint else _robot_joints(spec, eff)
             params = {}
             for p, v in f["params"][eff].items():
@@ -720,6 +866,18 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
                                                               for j in range(J)},
                  "method": "2·(q_h − q_h/2): Richardson estimate of the nominal replay's first-order time-step error"}
     return Diagnosis(scr, hyps_out, selected, rmse, confounds, split, fits, data, traces, floor_out, retuned, signatures)
+
+
+def contribution_order(f: dict) -> list[str]:
+    """The effects of a selected fit in reporting order. A pair is listed by each effect's held-out
+    contribution: the held-out MSE gain of the pair over the pair without that effect (the other kept at
+    the pair's values), largest first, not by which effect anchored the search (an effect that takes part
+    of another's error can pass alone first: viscous damping for a Coulomb friction the screen ranked 4th)."""
+    effs = list(f["hyp"].effects)
+    over = f.get("over", {})
+    if all(f"pair without {e}" in over for e in effs):
+        effs.sort(key=lambda e: -over[f"pair without {e}"]["gain"])
+    return effs
 
 
 def _signatures(data: Data, st: np.ndarray, n: int, q_nom: np.ndarray, q_fit: np.ndarray, floor_w: np.ndarray) -> dict:
