@@ -233,3 +233,17 @@ def test_log_interval_validated():
     cfg.log_interval = 0
     with pytest.raises(ConfigError, match="log_interval"):
         cfg.validate()
+
+
+def test_terrain_collision_by_shape_name():
+    """robot.terrain_collision_shapes: only the named shapes (here the foot spheres) touch the terrain."""
+    from legged_badminton.errors import ConfigError
+
+    cfg = small_reach_cfg(num_envs=1)
+    cfg.robot.terrain_collision_bodies = None
+    cfg.robot.terrain_collision_shapes = [".._FOOT"]
+    env = get_task("anymal_reach").env_class(cfg, device="cpu")
+    assert sorted(env.terrain_collision_shapes) == ["LF_FOOT", "LH_FOOT", "RF_FOOT", "RH_FOOT"]
+    cfg.robot.terrain_collision_shapes = ["TOE_.*"]
+    with pytest.raises(ConfigError, match=r"robot.terrain_collision_shapes: pattern 'TOE_.\*' names no collision shape"):
+        get_task("anymal_reach").env_class(cfg, device="cpu")
