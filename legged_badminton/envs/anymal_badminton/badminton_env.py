@@ -24,6 +24,9 @@ _SITE_TO_OPTICAL = torch.tensor([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 
 
 
 class BadmintonEnv(ReachEnv):
+    # the trajectory pool and the filter resets work on index lists (host reads): eager stages
+    compile_safe = False
+
     def _build_buffers(self) -> None:
         super()._build_buffers()
         n, dev, t = self.num_envs, self.device, self.cfg.task

@@ -144,6 +144,9 @@ class EnvCfg:
     # logging statistics (episode sums, task events) accumulate on the device and are emitted as
     # ``extras["episode"]`` every this many steps (one host read each time instead of one per step)
     log_interval: int = 24
+    # torch.compile the env's torch stages (fused kernels instead of ~1000 small launches per step): "auto" (on
+    # CUDA, for envs whose code allows it), "always" (also on the CPU; the tests check it against eager), "never"
+    torch_compile: str = "auto"
 
     def __post_init__(self):
         self.validate()
@@ -160,6 +163,8 @@ class EnvCfg:
             raise ConfigError(f"env.sim.decimation: expected an integer >= 1, got {self.sim.decimation!r}")
         if not self.episode_length_s > self.sim.control_dt:
             raise ConfigError(f"env.episode_length_s: expected > control dt {self.sim.control_dt}, got {self.episode_length_s}")
+        if self.torch_compile not in ("auto", "always", "never"):
+            raise ConfigError(f"env.torch_compile: expected 'auto', 'always' or 'never', got {self.torch_compile!r}")
         if not (isinstance(self.log_interval, int) and self.log_interval >= 1):
             raise ConfigError(f"env.log_interval: expected an integer >= 1 (steps), got {self.log_interval!r}")
         if not (self.divergence_joint_vel > 0 and self.divergence_base_vel > 0):

@@ -28,7 +28,7 @@ from legged_badminton.envs.base.config import EnvCfg
 from legged_badminton.errors import ConfigError
 from legged_badminton.utils.joints import resolve_joint_values
 from legged_badminton.utils.math import quat_mul, quat_rotate, quat_rotate_inv
-from legged_badminton.utils.stats import StepStats
+from legged_badminton.utils.stats import StatBatch, StepStats
 
 wp.config.quiet = True
 
@@ -52,6 +52,10 @@ def make_terrain_heights(cfg, size: float, rng: np.random.Generator) -> np.ndarr
 class LeggedEnv:
     """Base environment. ``cfg`` is an :class:`EnvCfg`; ``device`` is ``"cuda[:i]"`` or ``"cpu"``."""
 
+    # the step's torch stages trace under torch.compile (no host reads, no index lists); a task whose code does not
+    # (e.g. one that reads values back) sets this False and runs eagerly under torch_compile="auto"
+    compile_safe: bool = True
+
     def __init__(self, cfg: EnvCfg, device: str = "cpu", headless: bool = True):
         cfg.validate()
         self.cfg = cfg
@@ -68,6 +72,7 @@ class LeggedEnv:
         self._build_buffers()
         self._build_managers()
         self._build_solver()
+        self._setup_compile()
         self._reset_envs(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
         self._compute_observations()
 
@@ -279,7 +284,11 @@ class LeggedEnv:
         self.time_out_buf = torch.zeros(n, dtype=torch.bool, device=dev)
         self.terminated = torch.zeros(n, dtype=torch.bool, device=dev)
         self.diverged = torch.zeros(n, dtype=torch.bool, device=dev)
-        self._world_mask_buf = torch.zeros(n + 1, dtype=torch.bool, device=dev)  # + Newton's global world -1
+        # reset mask per world for the solver, + one always-False entry for Newton's global world -1; its Warp views
+        # are made once (the same memory every step, as a captured graph needs)
+        self._world_mask_buf = torch.zeros(n + 1, dtype=torch.bool, device=dev)
+        self._wp_world_mask = wp.from_torch(self._world_mask_buf, dtype=wp.bool)
+        self._wp_env_mask = wp.from_torch(self._world_mask_buf[:n], dtype=wp.bool)
         self.rew_buf = torch.zeros(n, **f32)
         self.common_step_counter = 0
         self.gravity_w = torch.tensor([0.0, 0.0, -1.0], **f32).expand(n, 3)
@@ -351,6 +360,16 @@ class LeggedEnv:
                     self._simulate()
             self.graph = capture.graph
 
+    def _setup_compile(self) -> None:
+        mode = self.cfg.torch_compile
+        self.torch_compiled = mode == "always" or (
+            mode == "auto" and torch.device(self.device).type == "cuda" and self.compile_safe)
+        stages = (self._pre_physics, self._post_physics, self._after_reset)
+        if self.torch_compiled:
+            # static shapes; the push flag is the only Python value the stages branch on (two graphs)
+            stages = tuple(torch.compile(f, dynamic=False) for f in stages)
+        self._stage_pre, self._stage_post_physics, self._stage_after_reset = stages
+
     def _warp_section(self):
         """Context: Warp work ordered after pending torch work, and torch work after it."""
         env = self
@@ -392,39 +411,60 @@ class LeggedEnv:
 
     def step(self, actions: torch.Tensor):
         # No host read in here (except every ``log_interval`` steps): the CPU queues the torch work while the GPU
-        # still runs the physics graph. Resets are therefore masked over all envs, never index lists.
-        self.last_actions.copy_(self.actions)
-        self.last_joint_vel.copy_(self.joint_vel)
-        self.actions.copy_(torch.clamp(actions, -100.0, 100.0))
-        self.actuator.target.copy_(self.default_joint_pos + self.action_scale * self.actions)
+        # still runs the physics graph. Resets are therefore masked over all envs, never index lists. The torch
+        # stages are compiled on CUDA (``EnvCfg.torch_compile``): fused, they launch a few kernels instead of ~1000.
+        self._stage_pre(actions)
         self.step_physics()
-        self.episode_length_buf += 1
         self.common_step_counter += 1
-        self._refresh()
-        self._push_robots()
-        self._task_post_physics()
-        self._check_termination()
-        self._compute_rewards()
+        done, stats = self._stage_post_physics(self._push_due())
+        self.stats.add(stats)
+        self._reset_warp(done)
+        obs = self._stage_after_reset(done)
+        self.obs_buf = TensorDict(obs, batch_size=[self.num_envs], device=self.device)
         self.extras = {"time_outs": self.time_out_buf.clone()}
-        self._task_log(self.stats)
         if self.constraint_manager is not None:
-            # like its rewards, a diverged world's costs are meaningless (and may be NaN): drop them
-            self.costs = torch.where(self.diverged[:, None], 0.0, self.constraint_manager.compute(self))
             self.extras["costs"] = self.costs
-            for k, v in self.constraint_manager.log_dict(valid=~self.diverged).items():
-                if k.endswith("_max"):
-                    self.stats.add_max(k, v)
-                else:
-                    self.stats.add_mean(k, v)
-        done = self.reset_buf
-        self._log_episodes(done)
-        self._reset_envs(done)
         if self.common_step_counter % self.cfg.log_interval == 0:
             episode = self.stats.emit()
             if episode:
                 self.extras["episode"] = episode
-        self._compute_observations()
         return self.obs_buf, self.rew_buf, done.clone(), self.extras
+
+    # the torch stages of a step (compiled on CUDA: see _setup_compile)
+    def _pre_physics(self, actions: torch.Tensor) -> None:
+        self.last_actions.copy_(self.actions)
+        self.last_joint_vel.copy_(self.joint_vel)
+        self.actions.copy_(torch.clamp(actions, -100.0, 100.0))
+        self.actuator.target.copy_(self.default_joint_pos + self.action_scale * self.actions)
+
+    def _post_physics(self, push: bool):
+        """Derived state, pushes, task update, terminations, rewards, costs, statistics, and the joint-state part
+        of the resets. Returns the done mask and the step's stacked statistics."""
+        self.episode_length_buf += 1
+        self._refresh()
+        if push:
+            self._push_robots()
+        self._task_post_physics()
+        self._check_termination()
+        self._compute_rewards()
+        stats = StatBatch()
+        self._task_log(stats)
+        if self.constraint_manager is not None:
+            # like its rewards, a diverged world's costs are meaningless (and may be NaN): drop them
+            self.costs = torch.where(self.diverged[:, None], 0.0, self.constraint_manager.compute(self))
+            for k, v in self.constraint_manager.log_dict(valid=~self.diverged).items():
+                if k.endswith("_max"):
+                    stats.add_max(k, v)
+                else:
+                    stats.add_mean(k, v)
+        done = self.reset_buf
+        self._log_episodes(done, stats)
+        self._reset_joint_state(done)
+        return done, stats.stacked()
+
+    def _after_reset(self, mask: torch.Tensor) -> dict[str, torch.Tensor]:
+        self._reset_rest(mask)
+        return self._observation_groups()
 
     # ------------------------------------------------------------------------------------------------ state
     def _refresh(self) -> None:
@@ -480,14 +520,16 @@ class LeggedEnv:
         below = p[..., 2] < self.terrain_height(p[..., :2]) + margin
         return below.float().sum(dim=1)
 
-    def _push_robots(self) -> None:
+    def _push_due(self) -> bool:
         dr = self.cfg.domain_rand
         if dr.push_interval_s is None or not self.has_floating_base:
-            return
-        interval = max(int(round(dr.push_interval_s / self.dt)), 1)
-        if self.common_step_counter % interval == 0:
-            dv = (torch.rand(self.num_envs, 2, device=self.device, generator=self.torch_gen) * 2 - 1) * dr.max_push_vel_xy
-            self.joint_qd_all[:, 0:2] += dv
+            return False
+        return self.common_step_counter % max(int(round(dr.push_interval_s / self.dt)), 1) == 0
+
+    def _push_robots(self) -> None:
+        """A random base velocity change in the horizontal plane, every env at once."""
+        dv = (torch.rand(self.num_envs, 2, device=self.device, generator=self.torch_gen) * 2 - 1)
+        self.joint_qd_all[:, 0:2] += dv * self.cfg.domain_rand.max_push_vel_xy
 
     def _check_termination(self) -> None:
         self.diverged = self._diverged()
@@ -498,11 +540,6 @@ class LeggedEnv:
             self.terminated |= self.projected_gravity[:, 2] > -0.3  # tilted beyond ~72 deg
         self.time_out_buf = self.episode_length_buf >= self.max_episode_length
         self.reset_buf = self.terminated | self.time_out_buf
-
-    def _world_mask(self, env_mask: torch.Tensor) -> torch.Tensor:
-        """Per-env mask -> the solver's per-world mask (one extra, always False, entry for the global world)."""
-        self._world_mask_buf[: self.num_envs] = env_mask
-        return self._world_mask_buf
 
     def _diverged(self) -> torch.Tensor:
         """Worlds whose physics blew up (non-finite, or joint/base speeds no robot reaches)."""
@@ -524,14 +561,14 @@ class LeggedEnv:
             self.rew_buf += r
             self.episode_sums[name] += r
 
-    def _log_episodes(self, done: torch.Tensor) -> None:
-        """Episode statistics of the envs that end now (mask), accumulated for the next emission; sums cleared."""
+    def _log_episodes(self, done: torch.Tensor, stats: StatBatch) -> None:
+        """Episode statistics of the envs that end now (mask), into ``stats``; their sums are cleared."""
         for name, s in self.episode_sums.items():
-            self.stats.add_mean(f"Episode_Reward/{name}", s / self.cfg.episode_length_s, done)
+            stats.add_mean(f"Episode_Reward/{name}", s / self.cfg.episode_length_s, done)
             s.masked_fill_(done, 0.0)
-        self.stats.add_mean("Episode_Termination/terminated", self.terminated, done)
-        self.stats.add_mean("Episode_Termination/time_out", self.time_out_buf, done)
-        self.stats.add_mean("Episode_Termination/diverged", self.diverged, done)
+        stats.add_mean("Episode_Termination/terminated", self.terminated, done)
+        stats.add_mean("Episode_Termination/time_out", self.time_out_buf, done)
+        stats.add_mean("Episode_Termination/diverged", self.diverged, done)
 
     def reset_idx(self, env_ids: torch.Tensor) -> None:
         """Reset the given envs (indices); see :meth:`_reset_envs`."""
@@ -541,8 +578,13 @@ class LeggedEnv:
 
     def _reset_envs(self, mask: torch.Tensor) -> None:
         """Reset the envs where ``mask`` (num_envs,) bool is set: base at its origin, joints at default +
-        U(-noise, noise), zero velocity. Computed for all envs and selected by the mask, so it needs no host read;
-        the random draws are taken for every env (deterministic under the seed)."""
+        U(-noise, noise), zero velocity; then the task's reset. Computed for all envs and selected by the mask, so
+        it needs no host read; the random draws are taken for every env (deterministic under the seed)."""
+        self._reset_joint_state(mask)
+        self._reset_warp(mask)
+        self._reset_rest(mask)
+
+    def _reset_joint_state(self, mask: torch.Tensor) -> None:
         n, m1 = self.num_envs, mask[:, None]
         noise = torch.rand(n, self.num_actions, device=self.device, generator=self.torch_gen) * 2 - 1
         q = torch.clamp(self.default_joint_pos + noise * self.reset_noise,
@@ -553,23 +595,31 @@ class LeggedEnv:
             jq[:, 0:3] = torch.where(m1, self.env_origins + self._init_offset, jq[:, 0:3])
             jq[:, 3:7] = torch.where(m1, self._quat_identity, jq[:, 3:7])
         self.joint_qd_all.masked_fill_(m1, 0.0)
-        world_mask = self._world_mask(mask)  # torch work before the section, so Warp is ordered after it
+        self.actuator.target.copy_(torch.where(m1, q, self.actuator.target))
+        self._world_mask_buf[:n] = mask  # read by _reset_warp (written here, before its Warp section)
+
+    def _reset_warp(self, mask: torch.Tensor) -> None:
+        """The solver and kinematics part of a reset (Warp, masked by the world mask of ``_reset_joint_state``)."""
         with self._warp_section():
             # the solver's warm start and applied forces of these worlds are stale (or NaN after a divergence)
-            self.solver.reset(self.state_0, world_mask=wp.from_torch(world_mask, dtype=wp.bool), flags=0)
+            self.solver.reset(self.state_0, world_mask=self._wp_world_mask, flags=0)
             newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0,
-                           mask=wp.from_torch(world_mask[:n], dtype=wp.bool))
+                           mask=self._wp_env_mask)
+
+    def _reset_rest(self, mask: torch.Tensor) -> None:
         # the actuator outputs still hold the last step's (observed: arm current, torques; NaN after a divergence)
         for buf in (self.actuator.tau_motor, self.actuator.omega_motor, self.actuator.tau_joint, self.actuator.current,
                     self.actions, self.last_actions, self.last_joint_vel):
             buf.masked_fill_(mask.view(-1, *([1] * (buf.dim() - 1))), 0.0)
-        self.actuator.target.copy_(torch.where(m1, q, self.actuator.target))
         self.episode_length_buf.masked_fill_(mask, 0)
         self._refresh()
         self._task_reset(mask)
 
     # ------------------------------------------------------------------------------------------------ obs
     def _compute_observations(self) -> None:
+        self.obs_buf = TensorDict(self._observation_groups(), batch_size=[self.num_envs], device=self.device)
+
+    def _observation_groups(self) -> dict[str, torch.Tensor]:
         groups = {}
         for gname, group in self.cfg.observations.items():
             parts = []
@@ -580,12 +630,11 @@ class LeggedEnv:
                 if term.clip is not None:
                     x = torch.clamp(x, -term.clip, term.clip)
                 parts.append(x.reshape(self.num_envs, -1))
-            groups[gname] = torch.cat(parts, dim=-1)
+            g = torch.cat(parts, dim=-1)
             # backstop: a world that diverged this step was reset above, but no non-finite value of it may reach the
             # running observation normalizers (one NaN there poisons every env, and every rank)
-            groups[gname] = torch.where(self.diverged[:, None], torch.nan_to_num(groups[gname], 0.0, 0.0, 0.0),
-                                        groups[gname])
-        self.obs_buf = TensorDict(groups, batch_size=[self.num_envs], device=self.device)
+            groups[gname] = torch.where(self.diverged[:, None], torch.nan_to_num(g, 0.0, 0.0, 0.0), g)
+        return groups
 
     # ------------------------------------------------------------------------------------------------ hooks
     def _task_reset(self, mask: torch.Tensor) -> None:
@@ -594,7 +643,7 @@ class LeggedEnv:
     def _task_post_physics(self) -> None:
         pass
 
-    def _task_log(self, stats: StepStats) -> None:
+    def _task_log(self, stats: StatBatch) -> None:
         """Add this step's task statistics to ``stats`` (``add_mean(key, values, mask)``)."""
 
     def close(self) -> None:
