@@ -247,3 +247,26 @@ def test_terrain_collision_by_shape_name():
     cfg.robot.terrain_collision_shapes = ["TOE_.*"]
     with pytest.raises(ConfigError, match=r"robot.terrain_collision_shapes: pattern 'TOE_.\*' names no collision shape"):
         get_task("anymal_reach").env_class(cfg, device="cpu")
+
+
+def test_compiled_stages_step_like_eager():
+    """torch_compile="always" (what CUDA runs under "auto") traces the step's torch stages without graph breaks on
+    the generator (random numbers come in blocks) and steps like the eager code, through resets and pushes."""
+    def rollout(mode):
+        cfg = small_reach_cfg(num_envs=3, swing_time=(0.05, 0.1))
+        cfg.episode_length_s = 0.06
+        cfg.torch_compile = mode
+        cfg.domain_rand.push_interval_s = 0.04
+        env = get_task("anymal_reach").env_class(cfg, device="cpu")
+        g = torch.Generator().manual_seed(3)
+        out = []
+        for _ in range(9):
+            obs, rew, done, _ = env.step(torch.randn(3, env.num_actions, generator=g) * 0.3)
+            out.append(torch.cat([obs["policy"].flatten(), obs["critic"].flatten(), rew, done.float()]))
+        return env, torch.stack(out)
+
+    env_e, eager = rollout("never")
+    env_c, compiled = rollout("always")
+    assert not env_e.torch_compiled and env_c.torch_compiled
+    assert torch.allclose(eager, compiled, atol=1e-4, rtol=1e-4)
+    assert env_c._rand_cols == env_e._rand_cols and env_c._rand_cols["post"] == 2 + 8 + env_c.num_actions

@@ -387,7 +387,7 @@ def fit_windows(data: Data, residual: np.ndarray) -> np.ndarray:
     return fit_starts[np.sort(np.array(top + even, dtype=int))]
 
 
-def covering_windows(data: Data, mask: np.ndarray, n: int) -> np.ndarray:
+def covering_windows(mask: np.ndarray, n: int) -> np.ndarray:
     """Start samples of n-sample windows that cover every contiguous run of ``mask`` (T,): tiled from the
     run's start, plus one window ending at the run's end when a tail is left (it overlaps the previous
     one). Used for the held-out experiment of a cross-validation fold, scored as one unit."""
@@ -624,7 +624,7 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
         lock-step) and scored on s_f. The split's held-out segments stay out of every fold. Units: each
         held-out window of the split, and each fold's experiment."""
         tr_segs = [int(x) for x in np.unique(data.seg[~data.heldout])]
-        cover = {sg: covering_windows(data, data.seg == sg, n_fit) for sg in tr_segs}
+        cover = {sg: covering_windows(data.seg == sg, n_fit) for sg in tr_segs}
         cover = {sg: c for sg, c in cover.items() if len(c)}
         if not cover:
             return {}

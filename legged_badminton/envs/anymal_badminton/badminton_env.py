@@ -63,9 +63,9 @@ class BadmintonEnv(ReachEnv):
         """A clock that never goes back (the EKF needs increasing time; episode time restarts on reset)."""
         return self.common_step_counter * self.dt
 
-    def _sample_targets(self, mask: torch.Tensor) -> None:
+    def _sample_targets(self, mask: torch.Tensor, rng) -> None:
         """Reach target + swing time as in anymal_reach, then a shuttle trajectory that passes through it."""
-        super()._sample_targets(mask)
+        super()._sample_targets(mask, rng)
         if not hasattr(self, "pool"):
             return
         # the trajectory pool and the filter reset work on index lists (a host read; this task is not the
@@ -86,11 +86,11 @@ class BadmintonEnv(ReachEnv):
         self.perception.reset(env_ids)
         self.est_valid[env_ids] = False
 
-    def _task_reset(self, mask: torch.Tensor) -> None:
-        super()._task_reset(mask)
+    def _task_reset(self, mask: torch.Tensor, rng) -> None:
+        super()._task_reset(mask, rng)
         self.est_valid.masked_fill_(mask, False)
 
-    def _task_post_physics(self) -> None:
+    def _task_post_physics(self, rng) -> None:
         now = self.sim_time
         p, v, flying = self.pool.lookup(self.track, torch.full((self.num_envs,), now, device=self.device))
         flying &= self.has_target
@@ -105,7 +105,7 @@ class BadmintonEnv(ReachEnv):
         self.est_intercept_w = torch.where(fresh.unsqueeze(-1), est, self.est_intercept_w)
         self.est_time = torch.where(fresh, torch.full_like(self.est_time, now), self.est_time)
         self.est_valid = (self.est_valid | fresh) & (now - self.est_time <= self.cfg.task["hold_s"]) & self.has_target
-        super()._task_post_physics()
+        super()._task_post_physics(rng)
 
     def _task_log(self, stats) -> None:
         super()._task_log(stats)

@@ -30,40 +30,41 @@ class ReachEnv(LeggedEnv):
                         for k in ("target_x", "target_y", "target_z", "swing_time")}
 
     # ---------------------------------------------------------------------------------------------- commands
-    def _sample_targets(self, mask: torch.Tensor) -> None:
+    def _sample_targets(self, mask: torch.Tensor, rng) -> None:
         """New target for the envs where ``mask`` is set: in the robot's yaw frame at its current position, swing
         time ahead of now (drawn for every env and selected by the mask: no host read)."""
         n, r = self.num_envs, self._ranges
+        draw = rng.take(4)  # x, y, z, swing time
 
-        def u(rng):
-            return rng[0] + (rng[1] - rng[0]) * torch.rand(n, device=self.device, generator=self.torch_gen)
+        def u(bounds, col):
+            return bounds[0] + (bounds[1] - bounds[0]) * draw[:, col]
 
-        local = torch.stack([u(r["target_x"]), u(r["target_y"]), torch.zeros(n, device=self.device)], -1)
+        local = torch.stack([u(r["target_x"], 0), u(r["target_y"], 1), torch.zeros(n, device=self.device)], -1)
         yaw_q = quat_from_yaw(yaw_from_quat(self.base_quat))
         p = self.base_pos + quat_rotate(yaw_q, local)
-        p[:, 2] = self.terrain_height(p[:, :2]) + u(r["target_z"])
+        p[:, 2] = self.terrain_height(p[:, :2]) + u(r["target_z"], 2)
         self.target_pos_w.copy_(torch.where(mask[:, None], p, self.target_pos_w))
-        steps = torch.round(u(r["swing_time"]) / self.dt).long().clamp(min=1)
+        steps = torch.round(u(r["swing_time"], 3) / self.dt).long().clamp(min=1)
         self.swing_step.copy_(torch.where(mask, self.episode_length_buf + steps, self.swing_step))
 
-    def _task_reset(self, mask: torch.Tensor) -> None:
-        standing = torch.rand(self.num_envs, device=self.device, generator=self.torch_gen) < self.cfg.task["standing_ratio"]
+    def _task_reset(self, mask: torch.Tensor, rng) -> None:
+        standing = rng.take1() < self.cfg.task["standing_ratio"]
         self.standing_env.copy_(torch.where(mask, standing, self.standing_env))
         self.has_target.copy_(torch.where(mask, ~standing, self.has_target))
         self.targets_remaining.copy_(torch.where(
             mask, torch.where(standing, 0.0, float(self.cfg.task["targets_per_episode"])), self.targets_remaining))
         self.swing_event = self.swing_event & ~mask  # a new tensor: the step's swings stay readable (swing_results)
-        self._sample_targets(mask)
+        self._sample_targets(mask, rng)
 
-    def _task_post_physics(self) -> None:
+    def _task_post_physics(self, rng) -> None:
         # a swing time already in the past (the runner randomizes episode_length_buf at start): re-command
-        self._sample_targets(self.has_target & (self.swing_step < self.episode_length_buf))
+        self._sample_targets(self.has_target & (self.swing_step < self.episode_length_buf), rng)
         self.swing_event = self.has_target & (self.episode_length_buf == self.swing_step)
         self.swing_error = torch.norm(self.ee_pos_w - self.target_pos_w, dim=-1)
         self.targets_remaining -= self.swing_event.float()
         last = self.swing_event & (self.targets_remaining <= 0)
         self.has_target &= ~last
-        self._sample_targets(self.swing_event & ~last)
+        self._sample_targets(self.swing_event & ~last, rng)
 
     def _task_log(self, stats) -> None:
         self._step_swings = (self.swing_error, self.swing_event)  # before this step's resets

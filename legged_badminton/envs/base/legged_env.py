@@ -28,6 +28,7 @@ from legged_badminton.envs.base.config import EnvCfg
 from legged_badminton.errors import ConfigError
 from legged_badminton.utils.joints import resolve_joint_values
 from legged_badminton.utils.math import quat_mul, quat_rotate, quat_rotate_inv
+from legged_badminton.utils.random import Uniforms
 from legged_badminton.utils.stats import StatBatch, StepStats
 
 wp.config.quiet = True
@@ -271,6 +272,7 @@ class LeggedEnv:
         self._init_offset = torch.tensor([0.0, 0.0, self.cfg.robot.init_height], **f32)
         self._quat_identity = torch.tensor([0.0, 0.0, 0.0, 1.0], **f32)
         self.stats = StepStats(dev)
+        self._rand_cols: dict[str, int] = {}  # random block width per stage, learned on its first call
         self.default_joint_pos = torch.as_tensor(self.default_joint_pos_np, **f32)
         self.action_scale = torch.as_tensor(self.action_scale_np, **f32)
         self.soft_joint_limits = torch.as_tensor(self.soft_limits_np, **f32)
@@ -416,10 +418,10 @@ class LeggedEnv:
         self._stage_pre(actions)
         self.step_physics()
         self.common_step_counter += 1
-        done, stats = self._stage_post_physics(self._push_due())
+        done, stats, cols = self._run_stage("post", self._stage_post_physics, self._push_due())
         self.stats.add(stats)
         self._reset_warp(done)
-        obs = self._stage_after_reset(done)
+        obs, cols = self._run_stage("after", self._stage_after_reset, done)
         self.obs_buf = TensorDict(obs, batch_size=[self.num_envs], device=self.device)
         self.extras = {"time_outs": self.time_out_buf.clone()}
         if self.constraint_manager is not None:
@@ -430,6 +432,25 @@ class LeggedEnv:
                 self.extras["episode"] = episode
         return self.obs_buf, self.rew_buf, done.clone(), self.extras
 
+    def _run_stage(self, name: str, stage, *args):
+        """Run a torch stage with its block of random numbers. The first call learns the block's width eagerly (its
+        draws come straight from the generator); later calls draw the block in one call and run the (compiled)
+        stage. Returns the stage's outputs and the number of random columns it took."""
+        cols = self._rand_cols.get(name)
+        if cols is None:
+            eager = {"post": self._post_physics, "after": self._after_reset}[name]
+            *out, used = eager(*args, None)
+            self._rand_cols[name] = used
+        else:
+            u = torch.rand(self.num_envs, cols, device=self.device, generator=self.torch_gen)
+            *out, used = stage(*args, u)
+            if used > cols:  # a stage took more columns than on its first call: widen the block (one recompile)
+                self._rand_cols[name] = used
+        return (*out, used)
+
+    def uniforms(self, u: torch.Tensor | None) -> Uniforms:
+        return Uniforms(u, self.num_envs, self.torch_gen, self.device)
+
     # the torch stages of a step (compiled on CUDA: see _setup_compile)
     def _pre_physics(self, actions: torch.Tensor) -> None:
         self.last_actions.copy_(self.actions)
@@ -437,14 +458,16 @@ class LeggedEnv:
         self.actions.copy_(torch.clamp(actions, -100.0, 100.0))
         self.actuator.target.copy_(self.default_joint_pos + self.action_scale * self.actions)
 
-    def _post_physics(self, push: bool):
+    def _post_physics(self, push: bool, u: torch.Tensor | None):
         """Derived state, pushes, task update, terminations, rewards, costs, statistics, and the joint-state part
-        of the resets. Returns the done mask and the step's stacked statistics."""
+        of the resets. Returns the done mask, the step's stacked statistics and the random columns taken."""
+        rng = self.uniforms(u)
         self.episode_length_buf += 1
         self._refresh()
+        push_u = rng.take(2)  # taken every step: the block's layout must not depend on the push schedule
         if push:
-            self._push_robots()
-        self._task_post_physics()
+            self._push_robots(push_u)
+        self._task_post_physics(rng)
         self._check_termination()
         self._compute_rewards()
         stats = StatBatch()
@@ -459,12 +482,13 @@ class LeggedEnv:
                     stats.add_mean(k, v)
         done = self.reset_buf
         self._log_episodes(done, stats)
-        self._reset_joint_state(done)
-        return done, stats.stacked()
+        self._reset_joint_state(done, rng)
+        return done, stats.stacked(), rng.col
 
-    def _after_reset(self, mask: torch.Tensor) -> dict[str, torch.Tensor]:
-        self._reset_rest(mask)
-        return self._observation_groups()
+    def _after_reset(self, mask: torch.Tensor, u: torch.Tensor | None):
+        rng = self.uniforms(u)
+        self._reset_rest(mask, rng)
+        return self._observation_groups(rng), rng.col
 
     # ------------------------------------------------------------------------------------------------ state
     def _refresh(self) -> None:
@@ -526,10 +550,9 @@ class LeggedEnv:
             return False
         return self.common_step_counter % max(int(round(dr.push_interval_s / self.dt)), 1) == 0
 
-    def _push_robots(self) -> None:
-        """A random base velocity change in the horizontal plane, every env at once."""
-        dv = (torch.rand(self.num_envs, 2, device=self.device, generator=self.torch_gen) * 2 - 1)
-        self.joint_qd_all[:, 0:2] += dv * self.cfg.domain_rand.max_push_vel_xy
+    def _push_robots(self, u: torch.Tensor) -> None:
+        """A random base velocity change in the horizontal plane, every env at once (``u``: (n, 2) U[0, 1))."""
+        self.joint_qd_all[:, 0:2] += (u * 2 - 1) * self.cfg.domain_rand.max_push_vel_xy
 
     def _check_termination(self) -> None:
         self.diverged = self._diverged()
@@ -580,13 +603,13 @@ class LeggedEnv:
         """Reset the envs where ``mask`` (num_envs,) bool is set: base at its origin, joints at default +
         U(-noise, noise), zero velocity; then the task's reset. Computed for all envs and selected by the mask, so
         it needs no host read; the random draws are taken for every env (deterministic under the seed)."""
-        self._reset_joint_state(mask)
+        self._reset_joint_state(mask, self.uniforms(None))
         self._reset_warp(mask)
-        self._reset_rest(mask)
+        self._reset_rest(mask, self.uniforms(None))
 
-    def _reset_joint_state(self, mask: torch.Tensor) -> None:
+    def _reset_joint_state(self, mask: torch.Tensor, rng: Uniforms) -> None:
         n, m1 = self.num_envs, mask[:, None]
-        noise = torch.rand(n, self.num_actions, device=self.device, generator=self.torch_gen) * 2 - 1
+        noise = rng.take(self.num_actions) * 2 - 1
         q = torch.clamp(self.default_joint_pos + noise * self.reset_noise,
                         self.soft_joint_limits[:, 0], self.soft_joint_limits[:, 1])
         jq = self.joint_q_all
@@ -606,27 +629,28 @@ class LeggedEnv:
             newton.eval_fk(self.model, self.state_0.joint_q, self.state_0.joint_qd, self.state_0,
                            mask=self._wp_env_mask)
 
-    def _reset_rest(self, mask: torch.Tensor) -> None:
+    def _reset_rest(self, mask: torch.Tensor, rng: Uniforms) -> None:
         # the actuator outputs still hold the last step's (observed: arm current, torques; NaN after a divergence)
         for buf in (self.actuator.tau_motor, self.actuator.omega_motor, self.actuator.tau_joint, self.actuator.current,
                     self.actions, self.last_actions, self.last_joint_vel):
             buf.masked_fill_(mask.view(-1, *([1] * (buf.dim() - 1))), 0.0)
         self.episode_length_buf.masked_fill_(mask, 0)
         self._refresh()
-        self._task_reset(mask)
+        self._task_reset(mask, rng)
 
     # ------------------------------------------------------------------------------------------------ obs
     def _compute_observations(self) -> None:
-        self.obs_buf = TensorDict(self._observation_groups(), batch_size=[self.num_envs], device=self.device)
+        self.obs_buf = TensorDict(self._observation_groups(self.uniforms(None)), batch_size=[self.num_envs],
+                                  device=self.device)
 
-    def _observation_groups(self) -> dict[str, torch.Tensor]:
+    def _observation_groups(self, rng: Uniforms) -> dict[str, torch.Tensor]:
         groups = {}
         for gname, group in self.cfg.observations.items():
             parts = []
             for term in group.terms.values():
                 x = term.func(self, **term.params) * term.scale
                 if gname == "policy" and group.enable_noise and term.noise is not None and term.noise.scale > 0:
-                    x = x + (torch.rand(x.shape, device=self.device, generator=self.torch_gen) * 2 - 1) * term.noise.scale
+                    x = x + (rng.take_like(x) * 2 - 1) * term.noise.scale
                 if term.clip is not None:
                     x = torch.clamp(x, -term.clip, term.clip)
                 parts.append(x.reshape(self.num_envs, -1))
@@ -637,10 +661,11 @@ class LeggedEnv:
         return groups
 
     # ------------------------------------------------------------------------------------------------ hooks
-    def _task_reset(self, mask: torch.Tensor) -> None:
-        """The task's part of a reset of the envs where ``mask`` (num_envs,) bool is set (select, never index)."""
+    def _task_reset(self, mask: torch.Tensor, rng: Uniforms) -> None:
+        """The task's part of a reset of the envs where ``mask`` (num_envs,) bool is set (select, never index).
+        Random numbers come from ``rng.take(k)`` (never ``torch.rand``: see utils/random.py)."""
 
-    def _task_post_physics(self) -> None:
+    def _task_post_physics(self, rng: Uniforms) -> None:
         pass
 
     def _task_log(self, stats: StatBatch) -> None:
