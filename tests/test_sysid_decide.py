@@ -98,3 +98,63 @@ def test_balanced_split_holds_out_part_of_a_localised_mismatch():
     assert len(hit) == 1  # one of the three held out, two left to fit on
     assert 0.2 < held.mean() < 0.45
     assert all(held[seg == s].all() or not held[seg == s].any() for s in range(12))  # whole segments
+
+
+def test_evidence_leaves_out_whole_units():
+    # two informative windows from one held-out experiment (one cross-validation fold) are one unit: the
+    # gain then rests on a single experiment and leave-one-unit-out must reject it
+    W, J = 6, 6
+    floor = np.full((W, J), 1e-8)
+    base = np.full((W, J), 2e-8)
+    base[[4, 5]] = 4e-5
+    hyp = base.copy()
+    hyp[[4, 5]] = 2e-8
+    diff = np.zeros((W, J))
+    diff[[4, 5]] = 1e-4
+    assert evidence(base, hyp, floor, diff=diff)["passed"]  # two units
+    one = evidence(base, hyp, floor, diff=diff, units=np.array([0, 1, 2, 3, 4, 4]))
+    assert one["windows"] == 1 and not one["passed"] and one["log_ratio"] > 5
+
+
+def test_evidence_pools_only_the_joints_a_hypothesis_moves():
+    # a wrist limit in 3 held-out windows; in the same windows another joint carries a large error the
+    # hypothesis does not touch (a second joint's limit outside the hypothesis): it must not dilute the ratio
+    W, n, J = 5, 20, 6
+    rng = np.random.default_rng(2)
+    floor = np.full((W, J), 1e-8)
+    q_base = rng.normal(size=(W, n, J))
+    q_hyp = q_base.copy()
+    act = [0, 2, 4]
+    q_hyp[act, :, 4] += 0.01  # the hypothesis changes WRIST_1 only
+    base = np.full((W, J), 2e-8)
+    base[act, 4] = 1e-5
+    base[act, 0] = 5e-3  # unexplained shoulder error, 500x the wrist's
+    hyp = base.copy()
+    hyp[act, 4] = 2e-8
+    ev = evidence(base, hyp, floor, q_base, q_hyp)
+    assert ev["windows"] == 3 and ev["passed"] and ev["log_ratio_lcb"] > 3
+    # pooled over all joints (the former rule) the shoulder's error would swamp it
+    pooled = np.log((base[act] + floor[act]).sum() / (hyp[act] + floor[act]).sum())
+    assert pooled < np.log(2)
+
+
+def test_covering_windows_cover_each_run_with_an_end_window():
+    from legged_badminton.sysid.diagnose import covering_windows
+
+    mask = np.zeros(100, bool)
+    mask[10:35] = True  # 25 samples: windows of 10 -> starts 10, 20 and one ending at the run's end (24)
+    mask[50:55] = True  # too short: no window
+    mask[90:100] = True  # at the end of the recording: samples k0+1 .. k0+n must exist
+    st = covering_windows(mask, 10)
+    assert st.tolist() == [10, 20, 24]
+    assert all(mask[k + 1:k + 11].all() for k in st)
+
+
+def test_pair_is_listed_by_held_out_contribution():
+    from legged_badminton.sysid.diagnose import contribution_order
+
+    h = fit.Hypothesis({"viscous_damping": [1], "coulomb_friction": [1, 2]}, 6)
+    f = {"hyp": h, "over": {"pair without viscous_damping": {"gain": 1e-6},
+                            "pair without coulomb_friction": {"gain": 3e-5}, "viscous_damping": {"gain": 2e-5}}}
+    assert contribution_order(f) == ["coulomb_friction", "viscous_damping"]
+    assert contribution_order({"hyp": h}) == ["viscous_damping", "coulomb_friction"]  # a single: as fitted
