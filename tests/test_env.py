@@ -143,20 +143,32 @@ def test_diverged_world_terminates_earns_only_the_penalty_and_resets():
         assert torch.isfinite(obs["critic"]).all() and float(obs["critic"].abs().max()) < 50
 
 
-def test_only_the_legs_touch_the_terrain(reach_env):
-    """robot.terrain_collision_bodies: MuJoCo makes heightfield contacts for the legs only (probes see the rest)."""
+def test_only_the_feet_touch_the_terrain(reach_env):
+    """robot.terrain_collision_shapes: MuJoCo makes heightfield contacts for the foot spheres only (the probes see
+    the rest)."""
     import mujoco
 
     m = reach_env.solver.mj_model
     hfield = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_HFIELD]
     assert len(hfield) == 1
     h = hfield[0]
-    touching = {int(m.geom_bodyid[g]) for g in range(m.ngeom) if g != h and
-                ((m.geom_contype[g] & m.geom_conaffinity[h]) or (m.geom_contype[h] & m.geom_conaffinity[g]))}
-    # MuJoCo body names carry the MJCF path ("..._LF_HIP_LF_THIGH"): keep the last "<leg>_<part>"
-    names = {"_".join(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b).split("_")[-2:]) for b in touching}
-    assert names == {f"{leg}_{part}" for leg in ("LF", "RF", "LH", "RH") for part in ("THIGH", "SHANK")}
-    assert len(reach_env.terrain_collision_shapes) == 12  # thigh box, shank capsule, foot sphere per leg
+    touching = [g for g in range(m.ngeom) if g != h and
+                ((m.geom_contype[g] & m.geom_conaffinity[h]) or (m.geom_contype[h] & m.geom_conaffinity[g]))]
+    assert len(touching) == 4 and all(m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE for g in touching)
+    # MuJoCo body names carry the MJCF path ("..._LF_HIP_LF_THIGH_LF_SHANK"): keep the last "<leg>_<part>"
+    names = {"_".join(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(m.geom_bodyid[g])).split("_")[-2:])
+             for g in touching}
+    assert names == {f"{leg}_SHANK" for leg in ("LF", "RF", "LH", "RH")}
+    assert sorted(reach_env.terrain_collision_shapes) == ["LF_FOOT", "LH_FOOT", "RF_FOOT", "RH_FOOT"]
+
+
+def test_terrain_collision_by_body_name():
+    """robot.terrain_collision_bodies: every collision shape of the named bodies touches the terrain."""
+    cfg = small_reach_cfg(num_envs=1)
+    cfg.robot.terrain_collision_shapes = None
+    cfg.robot.terrain_collision_bodies = [".._THIGH", ".._SHANK"]
+    env = get_task("anymal_reach").env_class(cfg, device="cpu")
+    assert len(env.terrain_collision_shapes) == 12  # thigh box, shank capsule, foot sphere per leg
 
 
 def test_arm_on_the_floor_is_penalized_by_the_probes(reach_env):
@@ -235,15 +247,10 @@ def test_log_interval_validated():
         cfg.validate()
 
 
-def test_terrain_collision_by_shape_name():
-    """robot.terrain_collision_shapes: only the named shapes (here the foot spheres) touch the terrain."""
+def test_terrain_collision_shape_pattern_naming_nothing_fails():
     from legged_badminton.errors import ConfigError
 
     cfg = small_reach_cfg(num_envs=1)
-    cfg.robot.terrain_collision_bodies = None
-    cfg.robot.terrain_collision_shapes = [".._FOOT"]
-    env = get_task("anymal_reach").env_class(cfg, device="cpu")
-    assert sorted(env.terrain_collision_shapes) == ["LF_FOOT", "LH_FOOT", "RF_FOOT", "RH_FOOT"]
     cfg.robot.terrain_collision_shapes = ["TOE_.*"]
     with pytest.raises(ConfigError, match=r"robot.terrain_collision_shapes: pattern 'TOE_.\*' names no collision shape"):
         get_task("anymal_reach").env_class(cfg, device="cpu")

@@ -202,10 +202,13 @@ def anymal_dynaarm_robot() -> RobotCfg:
         },
         actuators={"legs": anydrive_legs(), "arm": dynaarm()},
         termination_contact_bodies=["base"],
-        # the arm makes no heightfield contacts (below), so its ground contact is penalized through the probes
+        # the legs above the feet and the arm make no heightfield contacts (below): their ground contacts are
+        # penalized through the probes
         penalized_contact_bodies=[".._THIGH", ".._SHANK", "shoulder", "upperarm", "elbow", "forearm", "wrist_1", "wrist_2"],
-        # the legs carry the robot; a base contact ends the episode anyway and the arm is above the knees
-        terrain_collision_bodies=[".._THIGH", ".._SHANK"],
+        # only the feet touch the terrain in the physics: the heightfield narrowphase of the thigh boxes and shank
+        # capsules took 43 % of the GPU physics time (benchmarks/bench_physics_options.py; 1.77x faster physics at
+        # 4096 envs on an H100). Knee and thigh ground contacts are still seen (and penalized) by the probes.
+        terrain_collision_shapes=[".._FOOT"],
     )
 
 
