@@ -47,7 +47,8 @@ def main() -> int:
         for _ in range(3):
             env.step(torch.zeros(env.num_actions).expand(2, -1).contiguous())
         print(f"{name}: env built and stepped on the CPU ({time.time() - t0:.0f} s)", flush=True)
-    mods = [m for m in wpc.user_modules.values() if m.kernels]
+    # only what the CPU run loaded (Newton imports many modules an env never launches)
+    mods = [m for m in wpc.user_modules.values() if m.kernels and m.execs]
     ok, failed = 0, []
     for m in mods:
         try:
