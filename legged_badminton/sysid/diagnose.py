@@ -778,8 +778,25 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
         pairs = [hyp(list(c), seed_from={e: fits[e]["params"][e] for e in c if e in fits
                                          and (e == c[0] or e not in screens)}, screens=screens if c[0] == anchor else {})
                  for c in combos]
-        log(f"fitting pairs {[h.label() for h in pairs]}")
-        res = fit(pairs)
+        # an effect of a pair that was never fitted alone (the screen did not rank it in the top k) is fitted
+        # alone in the same lock-step stage: a pair must beat each of its effects' single fits, and a single
+        # that was never tried cannot be ruled out (60 s timing case: Coulomb friction, screened 4th, entered
+        # only as the second effect of a viscous-damping pair)
+        extra = [e for e in dict.fromkeys(e for c in combos for e in c) if e not in fits]
+        extra_h = [hyp([e]) if (not fx.LIB[e].per_joint or scr["effects"][e]["joints"]) else hyp([e], screens=screens)
+                   for e in extra]
+        log(f"fitting pairs {[h.label() for h in pairs]}" + (f" and singles {extra}" if extra else ""))
+        res = fit(pairs + extra_h)
+        res, res_x = res[:len(pairs)], res[len(pairs):]
+        if extra:
+            ex = evaluate([r["params"] for r in res_x])
+            for i, (e, h, r) in enumerate(zip(extra, extra_h, res_x)):
+                fits[e] = {"hyp": h, **r, "err": {"heldout": ex["heldout"][i]}, "q_heldout": ex["q_heldout"][i],
+                           "score": oe_score(ex["heldout"][i], base_err["heldout"]),
+                           "evidence": evidence(base_err["heldout"], ex["heldout"][i], floor_w, q_h, ex["q_heldout"][i])}
+                log(f"  {e}: held-out RMSE {fits[e]['evidence']['rmse_base']:.2e} -> {fits[e]['evidence']['rmse_hyp']:.2e}, "
+                    f"log-ratio LCB {fits[e]['evidence']['log_ratio_lcb']:.2f} vs log 2: "
+                    f"{'pass' if fits[e]['evidence']['passed'] else 'fail'}")
         # backward check: each pair also without one of its effects, the other kept at the pair's values (a pair
         # must not pass only because its re-fit improved the first effect's parameters)
         reduced = [{e: v for e, v in r["params"].items() if e != drop} for r in res for drop in r["params"]]
@@ -809,6 +826,12 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
             n_par = lambda k: len(fits[k]["hyp"].coords())  # noqa: E731
             ties = [k for k in ok[1:] if n_par(k) < n_par(best) and _indistinguishable(fits, k, best, floor_w)[0]]
             selected_label = min(ties, key=lambda k: (n_par(k), -fits[k]["evidence"]["gain"])) if ties else best
+        else:
+            # no pair passes: a single fitted only now may still beat the selected one
+            late = sorted((e for e in extra if fits[e]["evidence"]["passed"]), key=lambda k: -fits[k]["evidence"]["gain"])
+            if late and (selected_label is None or fits[late[0]]["evidence"]["gain"] > fits[selected_label]["evidence"]["gain"]):
+                log(f"  {late[0]} (fitted alone with the pairs) passes with a larger held-out gain than {selected_label}")
+                selected_label = ref = late[0]
     # hypotheses: every effect, ranked by held-out evidence where fitted, else by the screen
     hyps_out = []
     for n in fx.EFFECTS:
