@@ -33,6 +33,22 @@ def _sync(device):
         wp.synchronize_device(device)
 
 
+def timed_rate(env, one_step, steps: int, device: str) -> float:
+    """Env-steps per second of ``one_step(k)`` for k < steps, from freshly reset envs after 20 untimed steps (also
+    from a reset), so that every section starts from the same contact load."""
+    all_envs = torch.arange(env.num_envs, device=device)
+    env.reset_idx(all_envs)
+    for k in range(min(20, steps)):  # warm-up from the reset state (not timed)
+        one_step(k)
+    env.reset_idx(all_envs)
+    _sync(device)
+    t = time.perf_counter()
+    for k in range(steps):
+        one_step(k)
+    _sync(device)
+    return env.num_envs * steps / (time.perf_counter() - t)
+
+
 def bench_one(spec, num_envs: int, steps: int, device: str) -> dict:
     """The three rates from the same start (all envs reset) under the same random-action sequence, so that the
     contact load (standing vs fallen robots, which changes the solver's cost) is alike in all three."""
@@ -43,7 +59,6 @@ def bench_one(spec, num_envs: int, steps: int, device: str) -> dict:
     build_s = time.time() - t0
     gen = torch.Generator(device=device).manual_seed(0)
     acts = torch.randn(steps, num_envs, env.num_actions, device=device, generator=gen) * 0.5
-    all_envs = torch.arange(num_envs, device=device)
     n = cfg.sim.decimation
 
     def set_targets(k):  # what env.step does before its physics (3 small kernels)
@@ -71,21 +86,9 @@ def bench_one(spec, num_envs: int, steps: int, device: str) -> dict:
             else:
                 solver_only()
 
-    def timed(one_step):
-        env.reset_idx(all_envs)
-        for k in range(min(20, steps)):  # warm-up from the reset state (not timed)
-            one_step(k)
-        env.reset_idx(all_envs)
-        _sync(device)
-        t = time.perf_counter()
-        for k in range(steps):
-            one_step(k)
-        _sync(device)
-        return num_envs * steps / (time.perf_counter() - t)
-
-    env_rate = timed(lambda k: env.step(acts[k]))
-    phys_rate = timed(lambda k: (set_targets(k), env.step_physics()))
-    solver_rate = timed(lambda k: (set_targets(k), run_solver()))
+    env_rate = timed_rate(env, lambda k: env.step(acts[k]), steps, device)
+    phys_rate = timed_rate(env, lambda k: (set_targets(k), env.step_physics()), steps, device)
+    solver_rate = timed_rate(env, lambda k: (set_targets(k), run_solver()), steps, device)
     mem = torch.cuda.max_memory_allocated() / 2**30 if device.startswith("cuda") else float("nan")
     out = {"num_envs": num_envs, "env_steps_per_s": env_rate, "physics_steps_per_s": phys_rate,
            "solver_steps_per_s": solver_rate, "env_over_physics": phys_rate / env_rate, "build_s": build_s,

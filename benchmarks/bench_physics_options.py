@@ -21,8 +21,10 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np  # noqa: E402
+from bench_env import _sync, timed_rate  # noqa: E402
 import torch  # noqa: E402
 import warp as wp  # noqa: E402
 
@@ -58,12 +60,6 @@ def _set(cfg, dotted: str, value) -> None:
     setattr(obj, last, value)
 
 
-def _sync(device):
-    if device.startswith("cuda"):
-        torch.cuda.synchronize()
-        wp.synchronize_device(device)
-
-
 def build(spec, num_envs, device, changes):
     cfg = spec.env_cfg()
     cfg.num_envs = num_envs
@@ -86,16 +82,7 @@ def bench_variant(spec, name, num_envs, steps, device) -> dict:
         env.actuator.target.copy_(env.default_joint_pos + env.action_scale * acts[k])
         env.step_physics()
 
-    env.reset_idx(all_envs)
-    for k in range(min(20, steps)):
-        one(k)
-    env.reset_idx(all_envs)
-    _sync(device)
-    t = time.perf_counter()
-    for k in range(steps):
-        one(k)
-    _sync(device)
-    rate = num_envs * steps / (time.perf_counter() - t)
+    rate = timed_rate(env, one, steps, device)
     # what the worlds needed, sampled over a second pass (not timed)
     env.reset_idx(all_envs)
     nefc, niter, ncon, zs = [], [], [], []
