@@ -32,6 +32,8 @@ FEET = [".._FOOT"]
 # name -> (description, {dotted cfg field: value})
 VARIANTS = {
     "base": ("current config", {}),
+    "legs": ("thighs, shanks and feet touch the terrain (the config before commit 793d21a)",
+             {"robot.terrain_collision_bodies": [".._THIGH", ".._SHANK"], "robot.terrain_collision_shapes": None}),
     "feet": ("only the foot spheres touch the terrain", {"robot.terrain_collision_bodies": None,
                                                          "robot.terrain_collision_shapes": FEET}),
     "it6": ("solver iterations 6, line search 6", {"sim.iterations": 6, "sim.ls_iterations": 6}),
