@@ -31,3 +31,17 @@ def test_bool_values_give_fractions():
     s = StepStats("cpu")
     s.add(b)
     assert float(s.emit()["f"]) == pytest.approx(2 / 3)
+
+
+def test_window_mixing_inference_mode_and_ordinary_steps():
+    """An evaluation (inference mode) that stops inside a window, then ordinary steps: no in-place update of an
+    inference tensor."""
+    s = StepStats("cpu")
+    with torch.inference_mode():
+        b = StatBatch()
+        b.add_mean("a", torch.tensor([1.0]))
+        s.add(b)
+    b = StatBatch()
+    b.add_mean("a", torch.tensor([3.0]))
+    s.add(b)
+    assert float(s.emit()["a"]) == pytest.approx(2.0)

@@ -47,7 +47,8 @@ class StatBatch:
 
 
 class StepStats:
-    """Running sums and counts (and maxima) of the batches of many steps, on the device."""
+    """Running sums and counts (and maxima) of the batches of many steps, on the device. A maximum is the maximum
+    over the whole emission window (not a mean of per-step maxima)."""
 
     def __init__(self, device: str | torch.device):
         self.device = device
@@ -61,9 +62,8 @@ class StepStats:
             acc = self._acc.get(keys)
             if acc is None:
                 self._acc[keys] = [sums.clone(), counts.clone()]
-            else:
-                acc[0] += sums
-                acc[1] += counts
+            else:  # out of place: a window may mix inference-mode steps (evaluation, rollouts) and ordinary ones
+                self._acc[keys] = [acc[0] + sums, acc[1] + counts]
         if max_keys:
             m = self._max.get(max_keys)
             self._max[max_keys] = maxes.clone() if m is None else torch.maximum(m, maxes)

@@ -142,7 +142,8 @@ class EnvCfg:
     divergence_base_vel: float = 20.0
     task: dict[str, Any] = field(default_factory=dict)  # task-specific settings (command ranges, ...)
     # logging statistics (episode sums, task events) accumulate on the device and are emitted as
-    # ``extras["episode"]`` every this many steps (one host read each time instead of one per step)
+    # ``extras["episode"]`` every this many steps (one host read each time instead of one per step). Keep it a divisor
+    # of the train config's num_steps_per_env (24), so that every iteration logs one whole window.
     log_interval: int = 24
     # torch.compile the env's torch stages (fused kernels instead of ~1000 small launches per step): "auto" (on
     # CUDA, for envs whose code allows it), "always" (also on the CPU; the tests check it against eager), "never"

@@ -2,7 +2,7 @@
 
 A step reads top to bottom (legged_gym's shape):
     actions -> joint targets -> ``decimation`` x (actuator torques + physics substep)   [one CUDA graph on GPU]
-    -> refresh derived state -> task update -> pushes -> terminations -> rewards -> constraint costs
+    -> refresh derived state -> pushes -> task update -> terminations -> rewards -> constraint costs
     -> reset of finished envs -> observations.
 It implements rsl-rl 5.5.1's VecEnv (observation groups ``policy``/``critic``, ``extras["time_outs"]``,
 per-term episode sums in ``extras["episode"]``, constraint costs in ``extras["costs"]``).
@@ -368,7 +368,12 @@ class LeggedEnv:
             mode == "auto" and torch.device(self.device).type == "cuda" and self.compile_safe)
         stages = (self._pre_physics, self._post_physics, self._after_reset)
         if self.torch_compiled:
-            # static shapes; the push flag is the only Python value the stages branch on (two graphs)
+            # static shapes; the push flag is the only Python value the stages branch on (two graphs). Dynamo keeps
+            # its graphs per code object, shared by every env of the process: each env size adds two, and past the
+            # default limit (8) the stage would silently run eagerly (a size sweep in one process)
+            import torch._dynamo as dynamo
+
+            dynamo.config.recompile_limit = max(dynamo.config.recompile_limit, 64)
             stages = tuple(torch.compile(f, dynamic=False) for f in stages)
         self._stage_pre, self._stage_post_physics, self._stage_after_reset = stages
 
