@@ -15,10 +15,11 @@
    spurious term could absorb: e_hyp >= e_base - f in every window, so over any set of windows the pooled
    ratio sum(e_base + f) / sum(e_hyp + f) <= 2. An effect is selected when that log-ratio, over the held-out
    windows where its replay differs from the base's and with any one of them left out, exceeds log 2, and
-   the overall held-out RMSE improves. A second effect is screened on the residual the first leaves and must
-   pass the same test against the nominal, the single fits and the pair without either effect. Otherwise:
-   "no significant missing effect".
-"""
+   the overall held-out RMSE improves. The test pools the (window, joint) elements where the replay changes.
+   A single that changes fewer than two held-out windows gets leave-one-experiment-out evidence from
+   segment cross-validation over the training experiments where it acts (``segment_cv``). A second effect
+   is screened on the residual the first leaves and must pass the same test against the nominal, the single
+   fits and the pair without either effect. Otherwise: "no significant missing effect"."""
 
 from __future__ import annotations
 
