@@ -137,8 +137,9 @@ def fit_lockstep(hyps: list[Hypothesis], cost_fn, generations: int = 15, popsize
         std = es.sigma * np.sqrt(np.diag(es.C)) if hasattr(es, "C") else np.full(len(x), es.sigma)
         hi = h.decode(np.clip(x + std, 0, 1))
         lo = h.decode(np.clip(x - std, 0, 1))
-        unc = {e: {p: np.abs(np.asarray(hi[e][p], float) - np.asarray(lo[e][p], float)) / 2 for p in hi[e]}
-               for e in hi}
+        with np.errstate(invalid="ignore"):  # an infinite (inactive) limit has no finite spread: NaN
+            unc = {e: {p: np.abs(np.asarray(hi[e][p], float) - np.asarray(lo[e][p], float)) / 2 for p in hi[e]}
+                   for e in hi}
         out.append({"params": h.decode(x), "cost": c, "std": unc, "x": x})
     return out
 
