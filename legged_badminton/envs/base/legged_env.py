@@ -423,10 +423,10 @@ class LeggedEnv:
         self._stage_pre(actions)
         self.step_physics()
         self.common_step_counter += 1
-        done, stats, cols = self._run_stage("post", self._stage_post_physics, self._push_due())
+        done, stats, _ = self._run_stage("post", self._stage_post_physics, self._push_due())
         self.stats.add(stats)
         self._reset_warp(done)
-        obs, cols = self._run_stage("after", self._stage_after_reset, done)
+        obs, _ = self._run_stage("after", self._stage_after_reset, done)
         self.obs_buf = TensorDict(obs, batch_size=[self.num_envs], device=self.device)
         self.extras = {"time_outs": self.time_out_buf.clone()}
         if self.constraint_manager is not None:
