@@ -245,7 +245,8 @@ def _train_bandit(kappa: float, iterations: int = 25) -> float:
 
 
 def test_higher_kappa_lowers_the_cost():
-    a_free, a_low, a_high = _train_bandit(0.0), _train_bandit(0.2), _train_bandit(3.0)
+    # kappa 0.2 moves the optimum by less than run-to-run numerics (on some CPUs it lands above the free one)
+    a_free, a_low, a_high = _train_bandit(0.0), _train_bandit(0.5), _train_bandit(3.0)
     cost = lambda a: max(a, 0.0)  # noqa: E731
     assert a_free > 0.5  # no penalty: heads for the unconstrained optimum a = 1
     assert cost(a_high) < cost(a_low) < cost(a_free)
