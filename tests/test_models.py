@@ -48,8 +48,8 @@ def test_racket_and_frames():
 
 
 def test_unknown_robot_is_a_config_error():
-    with pytest.raises(ConfigError, match="unknown robot 'g1'"):
-        robot_path("g1")
+    with pytest.raises(ConfigError, match="unknown robot 'no_such_robot'"):
+        robot_path("no_such_robot")
 
 
 def test_full_robot_stands_two_seconds():
