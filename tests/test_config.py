@@ -101,7 +101,7 @@ def test_action_std_is_bounded_in_the_built_actor():
     from rsl_rl.models import MLPModel
     from tensordict import TensorDict
 
-    from legged_badminton.envs.base.config import TrainCfg
+    from legged_badminton.rl.config import TrainCfg
 
     with pytest.raises(ConfigError, match=r"train.std_range: expected 0 < min <= init_std \(0.5\) <= max"):
         TrainCfg(std_range=(0.6, 1.0))

@@ -6,7 +6,8 @@ from legged_badminton.envs.anymal_badminton import badminton_env as task
 from legged_badminton.envs.anymal_reach import reach_env as reach
 from legged_badminton.envs.anymal_reach.config import make_env_cfg as make_reach_env_cfg
 from legged_badminton.algorithms.constraints import arm_current_constraint
-from legged_badminton.envs.base.config import AlgorithmCfg, EnvCfg, NoiseCfg, ObsTermCfg, RewardTermCfg, TrainCfg
+from legged_badminton.envs.base.config import EnvCfg, NoiseCfg, ObsTermCfg, RewardTermCfg
+from legged_badminton.rl.config import AlgorithmCfg, TrainCfg
 
 
 def make_env_cfg() -> EnvCfg:

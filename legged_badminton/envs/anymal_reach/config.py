@@ -5,15 +5,14 @@ from __future__ import annotations
 from legged_badminton.envs.anymal_reach import reach_env as task
 from legged_badminton.envs.base import mdp
 from legged_badminton.envs.base.config import (
-    AlgorithmCfg,
     EnvCfg,
     NoiseCfg,
     ObsGroupCfg,
     ObsTermCfg,
     RewardTermCfg,
-    TrainCfg,
     anymal_dynaarm_robot,
 )
+from legged_badminton.rl.config import AlgorithmCfg, TrainCfg
 
 
 def make_env_cfg() -> EnvCfg:
