@@ -1,7 +1,7 @@
 """Evaluation of a trained policy with the project's own metrics.
 
 ``evaluate_policy(env, policy, num_steps)`` rolls the deterministic policy and collects the per-swing reach errors
-that the reach task reports (``env.swing_results()``); the success criterion is the task's ``success_radius``
+that the swing command records (``env.command('swing').swing_results()``); the success criterion is its ``success_radius``
 (0.1 m) at the commanded time.
 CLI: ``python -m legged_badminton.evaluate --task anymal_reach [--load_run R] [--num_envs N] [--steps S]``.
 """
@@ -17,17 +17,18 @@ import torch
 @torch.inference_mode()
 def evaluate_policy(env, policy, num_steps: int, on_step=None) -> dict:
     errors, terminated, episodes = [], 0, 0
+    swing = env.command("swing") if "swing" in env.command_manager else None
     obs = env.get_observations()
     for i in range(num_steps):
         obs, _, dones, extras = env.step(policy(obs))
-        if hasattr(env, "swing_results"):
-            errors.append(env.swing_results().flatten().cpu())
+        if swing is not None:
+            errors.append(swing.swing_results()["position_error"].cpu())
         terminated += int((dones & ~extras["time_outs"]).sum())
         episodes += int(dones.sum())
         if on_step is not None:
             on_step(i, env)
     e = torch.cat(errors) if errors else torch.zeros(0)
-    radius = env.cfg.task.get("success_radius", 0.1) if isinstance(env.cfg.task, dict) else 0.1
+    radius = swing.cfg.success_radius if swing is not None else 0.1
     return {
         "swings": int(e.numel()),
         "success_rate": float((e < radius).float().mean()) if e.numel() else float("nan"),

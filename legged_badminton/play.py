@@ -27,9 +27,10 @@ def record_step(rr, env, step: int, num_show: int) -> None:
         rr.log(f"env_{i}/robot/links", rr.LineStrips3D(segs, radii=0.015))
         rr.log(f"env_{i}/robot/sweet_spot", rr.Points3D(env.ee_pos_w[i:i + 1].cpu().numpy(), radii=0.04,
                                                         colors=[[40, 160, 240]]))
-        if hasattr(env, "target_pos_w"):
-            col = [[240, 80, 40]] if bool(env.has_target[i]) else [[120, 120, 120]]
-            rr.log(f"env_{i}/target", rr.Points3D(env.target_pos_w[i:i + 1].cpu().numpy(), radii=0.05, colors=col))
+        if "swing" in env.command_manager:
+            swing = env.command("swing")
+            col = [[240, 80, 40]] if bool(swing.has_target[i]) else [[120, 120, 120]]
+            rr.log(f"env_{i}/target", rr.Points3D(swing.cur.pos[i:i + 1].cpu().numpy(), radii=0.05, colors=col))
 
 
 def main(argv=None):

@@ -7,15 +7,18 @@ import pytest
 os.environ.setdefault("WARP_QUIET", "1")
 
 
-def small_reach_cfg(num_envs=2, **task):
-    """anymal_reach config shrunk for tests: few envs, flat-ish floor, no pushes."""
+def small_reach_cfg(num_envs=2, **swing):
+    """anymal_reach config shrunk for tests: few envs, flat-ish floor, no pushes; ``swing`` overrides fields of the
+    swing command's config."""
+    import dataclasses
+
     from legged_badminton.envs import get_task
 
     cfg = get_task("anymal_reach").env_cfg()
     cfg.num_envs = num_envs
     cfg.domain_rand.push_interval_s = None
     cfg.log_interval = 1  # statistics emitted every step (the tests read them right after the event)
-    cfg.task.update(task)
+    cfg.commands["swing"] = dataclasses.replace(cfg.commands["swing"], **swing)
     return cfg
 
 

@@ -60,18 +60,19 @@ def test_policy_noise_per_term_and_not_in_critic(reach_env):
 
 
 def test_swing_reward_fires_once_at_commanded_time():
-    cfg = small_reach_cfg(num_envs=2, standing_ratio=0.0, swing_time=(0.05, 0.05))
+    cfg = small_reach_cfg(num_envs=2, standing_ratio=0.0, first_swing_s=(0.05, 0.05), swing_interval_s=(0.05, 0.05))
     env = get_task("anymal_reach").env_class(cfg, device="cpu")
-    assert bool(env.has_target.all())
+    swing = env.command("swing")
+    assert bool(swing.has_target.all())
     fired = []
     for i in range(8):
         _, _, _, extras = env.step(torch.zeros(2, env.num_actions))
-        fired.append(bool(env.swing_event.any()))
-        if env.swing_event.any():
-            assert env.swing_results().numel() == 2
-            assert extras["episode"]["Task/reach_error"] == pytest.approx(float(env.swing_error.mean()))
+        fired.append(bool(swing.swing_event.any()))
+        if swing.swing_event.any():
+            assert swing.swing_results()["position_error"].numel() == 2
+            assert extras["episode"]["Swing/position_error"] == pytest.approx(float(swing.swing_pos_error.mean()))
         else:
-            assert "Task/reach_error" not in extras.get("episode", {})
+            assert "Swing/position_error" not in extras.get("episode", {})
     # swing time 0.05 s = 5 control steps; the next target is commanded 5 steps later again
     assert fired == [False, False, False, False, True, False, False, False]
     # single-step reward: ee_pos_tracking contributes only on that step, weight x dt x 1/(1+e/sigma)
@@ -260,7 +261,7 @@ def test_compiled_stages_step_like_eager():
     """torch_compile="always" (what CUDA runs under "auto") traces the step's torch stages without graph breaks on
     the generator (random numbers come in blocks) and steps like the eager code, through resets and pushes."""
     def rollout(mode):
-        cfg = small_reach_cfg(num_envs=3, swing_time=(0.05, 0.1))
+        cfg = small_reach_cfg(num_envs=3, first_swing_s=(0.05, 0.1), swing_interval_s=(0.05, 0.1))
         cfg.episode_length_s = 0.06
         cfg.torch_compile = mode
         cfg.domain_rand.push_interval_s = 0.04
@@ -276,4 +277,5 @@ def test_compiled_stages_step_like_eager():
     env_c, compiled = rollout("always")
     assert not env_e.torch_compiled and env_c.torch_compiled
     assert torch.allclose(eager, compiled, atol=1e-4, rtol=1e-4)
-    assert env_c._rand_cols == env_e._rand_cols and env_c._rand_cols["post"] == 2 + 8 + env_c.num_actions
+    # post-physics block: push (2) + swing command (next interval 1, target draw 5, box 2) + reset joints + base pose (3)
+    assert env_c._rand_cols == env_e._rand_cols and env_c._rand_cols["post"] == 2 + 8 + env_c.num_actions + 3

@@ -63,8 +63,8 @@ def actuator_kernel(
     qd_index: wp.array[int],
     coords_per_world: int,
     dofs_per_world: int,
-    kp: wp.array[float],
-    kd: wp.array[float],
+    kp: wp.array2d[float],
+    kd: wp.array2d[float],
     tau_sat: wp.array[float],
     tau_lim: wp.array[float],
     omega_lim: wp.array[float],
@@ -100,7 +100,7 @@ def actuator_kernel(
             drv_err = target[w, s] - joint_q[q0 + q_index[s]]
             drv_vel = joint_qd[d0 + qd_index[s]]
         # no velocity target: the velocity error is -vel
-        tau, om = motor_torque(err, 0.0 - vel, vel, drv_err, 0.0 - drv_vel, drv_vel, r, 0.0, kp[a], kd[a],
+        tau, om = motor_torque(err, 0.0 - vel, vel, drv_err, 0.0 - drv_vel, drv_vel, r, 0.0, kp[w, a], kd[w, a],
                                tau_sat[a], tau_lim[a], omega_lim[a])
         tau_motor[w, a] = tau
         omega_motor[w, a] = om
@@ -228,7 +228,8 @@ class ActuatorModel:
         self._qd_index = wpa(qd_index, wp.int32)
         self.qd_index = np.asarray(qd_index)
         r = resolved
-        self._kp, self._kd = wpa(r.kp), wpa(r.kd)
+        # gains per world (domain randomization scales them per world: set_world_scales)
+        self._kp, self._kd = wpa(np.tile(r.kp, (num_worlds, 1))), wpa(np.tile(r.kd, (num_worlds, 1)))
         self._tau_sat, self._tau_lim, self._omega_lim = wpa(r.tau_sat), wpa(r.tau_lim), wpa(r.omega_lim)
         self._belt_driver, self._belt_ratio = wpa(r.belt_driver, wp.int32), wpa(r.belt_ratio)
         self._inv_km, self._current_mask = wpa(r.inv_km), wpa(r.current_mask)
@@ -243,17 +244,24 @@ class ActuatorModel:
         self.effort_limit = torch.as_tensor(r.tau_lim, **f32)
         self.velocity_limit = torch.as_tensor(r.omega_lim, **f32)
 
-    def write_joint_properties(self, model) -> None:
-        """Armature, Coulomb friction and viscous damping into the Newton model's joint fields (all worlds).
-        Call before the solver is built (or notify the solver)."""
-        for name, vals in (("joint_armature", self.cfg.armature), ("joint_friction", self.cfg.friction),
-                           ("joint_damping", self.cfg.joint_damping)):
+    def write_joint_properties(self, model, scales: Mapping[str, np.ndarray] | None = None) -> None:
+        """Armature, Coulomb friction and viscous damping into the Newton model's joint fields (all worlds), each
+        optionally scaled per world and joint (``scales[name]``: (num_worlds, A), names ``armature``, ``friction``,
+        ``joint_damping``). Call before the solver is built (or notify the solver)."""
+        scales = scales or {}
+        for key, name in (("armature", "joint_armature"), ("friction", "joint_friction"),
+                          ("joint_damping", "joint_damping")):
             arr = getattr(model, name)
             if arr is None:
                 continue
             host = arr.numpy().reshape(self.num_worlds, self.dofs_per_world)
-            host[:, self.qd_index] = vals
+            host[:, self.qd_index] = getattr(self.cfg, key)[None, :] * scales.get(key, 1.0)
             arr.assign(host.reshape(-1).astype(np.float32))
+
+    def set_gain_scales(self, kp_scale: np.ndarray, kd_scale: np.ndarray) -> None:
+        """Per-world, per-joint scales (num_worlds, A) of the PD gains (domain randomization)."""
+        self._kp.assign((self.cfg.kp[None, :] * kp_scale).astype(np.float32))
+        self._kd.assign((self.cfg.kd[None, :] * kd_scale).astype(np.float32))
 
     def compute(self, state, control, substep: int, num_substeps: int) -> None:
         """Torques for one physics substep into ``control.joint_f``; accumulates the mean current."""

@@ -298,11 +298,12 @@ class ShuttleEKF:
         return self.status == TRACKING
 
     def reset(self, env_mask: torch.Tensor | None = None) -> None:
-        """Drop the track of the masked envs (all if None), e.g. when the training env resets them."""
+        """Drop the track of the masked envs (all if None), e.g. when the training env resets them. The state time
+        is cleared too: a reset env may start a new clock (the training env's clock restarts at every episode)."""
         m = torch.ones(self.num_envs, dtype=torch.bool, device=self.device) if env_mask is None \
             else self._mask(env_mask)
         self._counters.masked_fill_(m[:, None], 0)  # status EMPTY, no updates, no gated measurements
-        self._times[:, 1:].masked_fill_(m[:, None], -math.inf)
+        self._times.masked_fill_(m[:, None], -math.inf)
 
     # ------------------------------------------------------------------ input helpers
     def _mask(self, m) -> torch.Tensor:

@@ -76,7 +76,7 @@ class NoiseModelCoefficients:
 
 
 # Ground truth of the synthetic calibration set (see module docstring).
-SYNTHETIC_TRUTH = NoiseModelCoefficients(det_const=1.0, det_dist=-0.04, det_angvel=-0.12,
+SYNTHETIC_TRUTH = NoiseModelCoefficients(det_const=1.0, det_dist=-0.015, det_angvel=-0.15,
                                          std_const=0.004, std_dist=0.005, std_angvel=0.012)
 
 
@@ -114,13 +114,24 @@ class PerceptionNoiseModel:
             if self.camera is None:
                 raise PerceptionConfigError("PerceptionNoiseModel.sample: pass in_fov or construct with a camera")
             in_fov = self.camera.in_fov(p_cam)
+        u = torch.rand(p_cam.shape[:-1], generator=generator, device=p_cam.device, dtype=p_cam.dtype)
+        noise = torch.randn(p_cam.shape, generator=generator, device=p_cam.device, dtype=p_cam.dtype)
+        return self._draw(p_cam, ang_vel, in_fov, u, noise)
+
+    def sample_from_uniforms(self, p_cam: torch.Tensor, ang_vel: torch.Tensor, in_fov: torch.Tensor,
+                             u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`sample` with its randomness given as U[0, 1) numbers ``u`` (N, 4): one for the detection, three
+        turned into standard normals (inverse CDF). For the training env's compiled stages, whose random numbers
+        come in a block drawn with the env's generator (utils/random.py)."""
+        normal = torch.special.ndtri(u[..., 1:4].clamp(1e-7, 1.0 - 1e-7))
+        return self._draw(p_cam, ang_vel, in_fov, u[..., 0], normal)
+
+    def _draw(self, p_cam, ang_vel, in_fov, u, normal):
         speed = ang_vel if ang_vel.dim() == p_cam.dim() - 1 else torch.linalg.vector_norm(ang_vel, dim=-1)
         dist = torch.linalg.vector_norm(p_cam, dim=-1)
         prob = self.detection_probability(dist, speed) * in_fov.to(p_cam.dtype)
-        u = torch.rand(prob.shape, generator=generator, device=p_cam.device, dtype=p_cam.dtype)
         detected = (u < prob) & torch.isfinite(p_cam).all(-1)
-        noise = torch.randn(p_cam.shape, generator=generator, device=p_cam.device, dtype=p_cam.dtype)
-        meas = p_cam + noise * self.noise_std(dist, speed).unsqueeze(-1)
+        meas = p_cam + normal * self.noise_std(dist, speed).unsqueeze(-1)
         meas = torch.where(detected.unsqueeze(-1), meas, torch.full_like(meas, float("nan")))
         return detected, meas
 

@@ -1,71 +1,149 @@
-"""One-call-per-control-step perception for the training env (batched, any device).
+"""The perception in the training loop (batched, any device, mask-based, compile-friendly).
 
-Bundles camera geometry, the noise model and the EKF exactly as deployment uses them (same flight model, same
-EKF class and parameters), plus the paper's linearised interception estimate::
+What the robot would perceive of the true shuttle, with the deployment's own filter (paper, Fig. 6B)::
 
-    perc = SimulatedPerception(num_envs, device=device)
-    out = perc.step(t_env, p_true, v_true, flying, base_pos, base_quat, base_lin_vel, base_ang_vel, generator)
-    # out.detected, out.in_fov, out.p_cam_meas (0 where not detected), out.ekf_pos, out.ekf_vel, out.info
-    p_hat_T = perc.estimated_interception(track.intercept, p_true, v_true, track.t_swing - t_env)
-    perc.reset(env_ids)
+    camera frames at 60 fps (CameraStream: random phase, shutter -> measurement latency 60-160 ms)
+      -> FOV and the regressed noise model (detection probability and position noise from the distance and the
+         camera's angular speed, fig. 6C)
+      -> the deployment EKF (ShuttleEKF, the same class and parameters), fed each measurement at its shutter time
+      -> the supplement's linearised interception at the filter's time (eq. S-approx): the estimate's error at the
+         shutter time propagated along the true trajectory to the swing time T, instead of a full rollout; the
+         deployment pipeline rolls the filtered state forward from the same shutter time (latency compensation)
+      -> the swing time where the estimated path crosses the swing height (first order: T_hat = T - dz / v_z), the
+         command held for ``hold_s`` after the last used detection (paper: 2 s), trusted after ``min_updates``
+         filter updates (the deployment pipeline's rule).
 
-All pose inputs: position (N, 3), quaternion xyzw (N, 4), velocities in the map frame. Rows with an invalid
-base pose (non-finite, non-unit quaternion) get no detection that step (masked, never fed to the EKF).
+    perc = SimulatedPerception(num_envs, control_dt, device=device)
+    perc.reset(mask, u2)                   # episode start (u2: (N, 2) U[0,1) for the frame phase and latency)
+    out = perc.step(t_now, cam_pos, cam_quat, cam_ang_vel, shuttle_at, target_pos, target_vel, target_time, tag, u4)
+    perc.new_target(mask)                  # the next shuttle: drop the track and the held estimate
+
+``shuttle_at(t) -> (p, v, flying)`` gives the true shuttle at per-env times; frames recorded for an earlier target
+(``tag`` differs) are dropped at delivery.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
 
 from legged_badminton.perception.camera import CameraConfig, CameraModel
-from legged_badminton.perception.ekf import EKFConfig, EKFStepInfo, ShuttleEKF
+from legged_badminton.perception.camera_stream import CameraStream, CameraStreamConfig
+from legged_badminton.perception.ekf import EKFConfig, ShuttleEKF
 from legged_badminton.perception.geometry import pose_valid
-from legged_badminton.perception.interception import linearized_interception
 from legged_badminton.perception.noise_model import NoiseModelCoefficients, PerceptionNoiseModel
+from legged_badminton.perception.pipeline import PipelineConfig
 
 
 @dataclass
 class PerceptionStep:
-    detected: torch.Tensor  # (N,) shuttle detected this step
-    in_fov: torch.Tensor  # (N,) true shuttle inside the camera FOV
-    p_cam_true: torch.Tensor  # (N, 3) true shuttle position in the camera frame
-    p_cam_meas: torch.Tensor  # (N, 3) noisy measurement in the camera frame, 0 where not detected
-    ekf_pos: torch.Tensor  # (N, 3) EKF estimate (map frame), valid where ekf_tracking
-    ekf_vel: torch.Tensor  # (N, 3)
-    ekf_tracking: torch.Tensor  # (N,)
-    info: EKFStepInfo
+    detected: torch.Tensor  # (N,) a measurement of the shuttle was delivered this step (paper's D)
+    p_cam_meas: torch.Tensor  # (N, 3) that measurement in the camera frame at its shutter (0 where none)
+    in_fov: torch.Tensor  # (N,) the true shuttle was inside the FOV at the latest shutter
+    delivered: torch.Tensor  # (N,) a frame of the current shuttle reached the filter this step
+    delivered_in_fov: torch.Tensor  # (N,) ... and the shuttle was in the FOV at its shutter
+
+
+@dataclass
+class InterceptionEstimate:
+    """The perceived interception (all on the caller's clock, world frame)."""
+
+    point: torch.Tensor  # (N, 3) where the estimated path crosses the swing height
+    point_at_T: torch.Tensor  # (N, 3) the estimated shuttle position at the true swing time (Level II's error)
+    v_in: torch.Tensor  # (N, 3) estimated shuttle velocity at the crossing
+    time: torch.Tensor  # (N,) estimated crossing time
+    valid: torch.Tensor  # (N,) an estimate exists (fresh, or held)
 
 
 class SimulatedPerception:
-    def __init__(self, num_envs: int, device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32,
+    def __init__(self, num_envs: int, control_dt: float, device: str | torch.device = "cpu",
                  camera: CameraConfig | None = None, noise: NoiseModelCoefficients | None = None,
-                 ekf: EKFConfig | None = None, compile: bool = False):
+                 ekf: EKFConfig | None = None, stream: CameraStreamConfig | None = None,
+                 min_updates: int = PipelineConfig.min_updates, hold_time: float = PipelineConfig.hold_time):
+        self.num_envs, self.device, self.dt = num_envs, torch.device(device), control_dt
         self.camera = CameraModel(camera)
         self.noise = PerceptionNoiseModel(noise, self.camera)
-        self.ekf = ShuttleEKF(num_envs, ekf, device=device, dtype=dtype, compile=compile)
+        self.ekf = ShuttleEKF(num_envs, ekf, device=device)
+        self.stream = CameraStream(num_envs, control_dt, stream, device)
+        for name, shape, dtype in (("z", (3,), torch.float32), ("p_cam", (3,), torch.float32),
+                                   ("detected", (), torch.bool), ("in_fov", (), torch.bool),
+                                   ("p_true", (3,), torch.float32), ("v_true", (3,), torch.float32),
+                                   ("tag", (), torch.long)):
+            self.stream.add_field(name, shape, dtype)
+        self.min_updates, self.hold_time = min_updates, hold_time
+        n, dev = num_envs, self.device
+        z3 = torch.zeros(n, 3, device=dev)
+        self.estimate = InterceptionEstimate(z3, z3, z3, torch.zeros(n, device=dev),
+                                             torch.zeros(n, dtype=torch.bool, device=dev))
+        self.t_fed = torch.zeros(n, device=dev)  # time of the last frame given to the filter
+        self.last_seen = torch.full((n,), -math.inf, device=dev)  # shutter time of the last used detection
+        self.in_fov = torch.zeros(n, dtype=torch.bool, device=dev)
 
-    def reset(self, env_mask_or_ids=None) -> None:
-        self.ekf.reset(env_mask_or_ids)
+    def reset(self, mask: torch.Tensor, u: torch.Tensor) -> None:
+        """Episode start (clock at 0) where ``mask``; ``u`` (N, 2) U[0, 1) for the frame phase and the latency."""
+        self.stream.reset(mask, u)
+        self.t_fed = self.t_fed.masked_fill(mask, 0.0)
+        self.in_fov = self.in_fov & ~mask
+        self.new_target(mask)
 
-    def step(self, t, p_true, v_true, flying, base_pos, base_quat, base_lin_vel, base_ang_vel,
-             generator: torch.Generator | None = None) -> PerceptionStep:
-        cam_pos, cam_quat = self.camera.pose(base_pos, base_quat)
-        # Camera linear velocity of a rigid mount: v_base + w x (R_base r_mount).
-        cam_lin_vel = base_lin_vel + torch.linalg.cross(base_ang_vel, cam_pos - base_pos)
-        p_cam = self.camera.to_camera(p_true, cam_pos, cam_quat)
-        in_fov = self.camera.in_fov(p_cam) & flying & pose_valid(base_pos, base_quat)
-        rate = self.camera.line_of_sight_rate(p_true, v_true, cam_pos, cam_lin_vel, base_ang_vel)
-        detected, meas_cam = self.noise.sample(p_cam, rate, generator, in_fov=in_fov)
-        z = self.camera.to_world(torch.nan_to_num(meas_cam), cam_pos, cam_quat)
-        info = self.ekf.step(t, z, detected)
-        meas_out = torch.where(detected[:, None], meas_cam, torch.zeros_like(meas_cam))
-        return PerceptionStep(detected, in_fov, p_cam, meas_out, self.ekf.position.clone(),
-                              self.ekf.velocity.clone(), self.ekf.tracking.clone(), info)
+    def new_target(self, mask: torch.Tensor) -> None:
+        self.ekf.reset(mask)
+        self.last_seen = self.last_seen.masked_fill(mask, -math.inf)
+        self.estimate.valid = self.estimate.valid & ~mask
 
-    def estimated_interception(self, p_T, p_t, v_t, time_to_go, dt: float = 0.01) -> torch.Tensor:
-        """The paper's linearised interception from the EKF estimate (envs not tracking: the last estimate is
-        stale; callers typically hold the previous value there)."""
-        return linearized_interception(p_T, p_t, v_t, self.ekf.position, self.ekf.velocity, time_to_go, dt,
-                                       self.ekf.config.L)
+    def step(self, t_now: torch.Tensor, cam_pos: torch.Tensor, cam_quat: torch.Tensor, cam_ang_vel: torch.Tensor,
+             shuttle_at: Callable, target_pos: torch.Tensor, target_vel: torch.Tensor, target_time: torch.Tensor,
+             tag: torch.Tensor, u: torch.Tensor) -> PerceptionStep:
+        """One control step ending at ``t_now`` (N,). Camera pose (optical frame, world) and its angular velocity
+        at the end of the step (a frame's pose is taken as the step's: <= 10 ms apart); the true target (swing
+        position, shuttle velocity there, time) of the current shuttle ``tag``; ``u`` (N, 4) U[0, 1) for the noise."""
+        # 1. the frame shuttered during this step: true shuttle, FOV, detection and noisy measurement
+        due, t_f = self.stream.shutter(t_now)
+        p, v, flying = shuttle_at(t_f)
+        p_cam = self.camera.to_camera(p, cam_pos, cam_quat)
+        in_fov = self.camera.in_fov(p_cam) & flying & pose_valid(cam_pos, cam_quat)
+        det, meas = self.noise.sample_from_uniforms(p_cam, cam_ang_vel, in_fov, u)
+        meas = torch.nan_to_num(meas)
+        z = self.camera.to_world(meas, cam_pos, cam_quat)
+        self.stream.record(due, t_f, z=z, p_cam=meas, detected=det, in_fov=in_fov, p_true=p, v_true=v, tag=tag)
+        self.in_fov = torch.where(due, in_fov, self.in_fov)
+        # 2. the frame whose measurement is available now, to the filter at its shutter time
+        arrived, t_s, fr = self.stream.deliver(t_now)
+        arrived = arrived & (fr["tag"] == tag)
+        detected = arrived & fr["detected"]
+        self.t_fed = torch.where(arrived, t_s, self.t_fed)
+        info = self.ekf.step(self.t_fed, fr["z"], detected)
+        used = detected & (info.accepted | info.started | info.pending)
+        self.last_seen = torch.where(used, self.t_fed, self.last_seen)
+        # 3. the interception estimate at the filter's time, fresh where the filter moved and is trusted
+        fresh = arrived & self.ekf.tracking & (self.ekf.num_updates >= self.min_updates)
+        new = self._interception(fr["p_true"], fr["v_true"], target_pos, target_vel, target_time)
+        held = self.estimate.valid & (t_now - self.last_seen <= self.hold_time)
+        e = self.estimate
+        f1 = fresh.unsqueeze(-1)
+        self.estimate = InterceptionEstimate(
+            point=torch.where(f1, new.point, e.point), point_at_T=torch.where(f1, new.point_at_T, e.point_at_T),
+            v_in=torch.where(f1, new.v_in, e.v_in), time=torch.where(fresh, new.time, e.time), valid=fresh | held)
+        meas_out = torch.where(detected.unsqueeze(-1), fr["p_cam"], torch.zeros_like(meas))
+        return PerceptionStep(detected=detected, p_cam_meas=meas_out, in_fov=self.in_fov, delivered=arrived,
+                              delivered_in_fov=arrived & fr["in_fov"])
+
+    def _interception(self, p_t, v_t, p_T, v_T, T) -> InterceptionEstimate:
+        """The supplement's linearisation at the filter's time t (the last fed shutter time)::
+
+            p_hat_T = p_T + (p_hat_t - p_t) + (1 - 2 dt / L) (v_hat_t - v_t) (T - t)
+
+        then, to first order, the estimated velocity at T (v_T + the velocity error), the time at which the
+        estimated path crosses the swing height (T - dz / v_z), and the point there."""
+        p_hat, v_hat = self.ekf.position, self.ekf.velocity
+        ttg = (T - self.t_fed).clamp_min(0.0).unsqueeze(-1)
+        dv = v_hat - v_t
+        at_T = p_T + (p_hat - p_t) + (1.0 - 2.0 * self.dt / self.ekf.config.L) * dv * ttg
+        v_in = v_T + dv
+        vz = v_in[:, 2].clamp(max=-0.5)  # descending through the swing height (flatter: the shift is bounded)
+        dt_cross = (-(at_T[:, 2] - p_T[:, 2]) / vz).clamp(-0.5, 0.5)
+        point = at_T + v_in * dt_cross.unsqueeze(-1)
+        return InterceptionEstimate(point, at_T, v_in, T + dt_cross, torch.ones_like(T, dtype=torch.bool))

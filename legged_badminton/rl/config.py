@@ -41,6 +41,9 @@ class TrainCfg:
     resume: bool = False
     load_run: str = "-1"  # "-1": the newest run by modification time
     checkpoint: int = -1  # -1: the last checkpoint of that run
+    # observation groups each network reads (rsl-rl's obs_groups); an asymmetric critic reads its own noiseless group
+    actor_obs_groups: tuple[str, ...] = ("policy",)
+    critic_obs_groups: tuple[str, ...] = ("policy", "critic")
     actor_hidden_dims: tuple[int, ...] = (512, 256, 128)
     critic_hidden_dims: tuple[int, ...] = (512, 256, 128)
     activation: str = "elu"
@@ -79,7 +82,7 @@ class TrainCfg:
         return {
             "num_steps_per_env": self.num_steps_per_env,
             "save_interval": self.save_interval,
-            "obs_groups": {"actor": ["policy"], "critic": ["policy", "critic"]},
+            "obs_groups": {"actor": list(self.actor_obs_groups), "critic": list(self.critic_obs_groups)},
             "run_name": self.run_name,
             "logger": self.logger,
             "algorithm": alg,

@@ -13,13 +13,53 @@ Conventions
 
 from __future__ import annotations
 
+import inspect
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from legged_badminton.actuators.config import ActuatorGroupCfg, anydrive_legs, dynaarm
+from legged_badminton.actuators.config import ActuatorGroupCfg
 from legged_badminton.errors import ConfigError
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _check_number(where: str, x) -> None:
+    if not (_is_number(x) and math.isfinite(x)):
+        raise ConfigError(f"{where}: expected a finite number, got {x!r}")
+
+
+def _check_range(where: str, r, lo: float = -math.inf) -> None:
+    ok = isinstance(r, (tuple, list)) and len(r) == 2 and all(_is_number(v) and math.isfinite(v) for v in r)
+    if not (ok and lo <= r[0] <= r[1]):
+        raise ConfigError(f"{where}: expected (low, high) with {lo} <= low <= high, got {r!r}")
+
+
+def _check_regex(where: str, pattern) -> None:
+    try:
+        re.compile(pattern)
+    except (re.error, TypeError) as e:
+        raise ConfigError(f"{where}: {pattern!r} is not a valid regular expression ({e})") from None
+
+
+def _check_params(where: str, func, params: dict) -> None:
+    """A term's params must be keyword arguments of its function (a typo fails here, naming the term, not at the
+    first step)."""
+    try:
+        sig = inspect.signature(func)
+    except (TypeError, ValueError):
+        return
+    if any(p.kind == p.VAR_KEYWORD for p in sig.parameters.values()):
+        return
+    names = [n for n in sig.parameters][1:]  # the first argument is the env
+    bad = [k for k in params if k not in names]
+    if bad:
+        raise ConfigError(f"{where}.params: {bad} not accepted by {getattr(func, '__name__', func)}(env, "
+                          f"{', '.join(names)})")
 
 
 @dataclass
@@ -111,8 +151,52 @@ class RobotCfg:
     # above touch the terrain
     terrain_collision_shapes: list[str] | None = None
     ee_site: str = "sweet_spot"
-    camera_site: str = "camera"
+    camera_site: str | None = "camera"
     soft_joint_pos_limit: float = 0.95
+    # JSON of identified actuator parameters (``sysid diagnose --export-config``) applied over ``actuators``
+    actuator_override: str | None = None
+
+    def validate(self, where: str = "env.robot") -> None:
+        for name in ("termination_contact_bodies", "penalized_contact_bodies", "terrain_collision_bodies",
+                     "terrain_collision_shapes"):
+            for pat in getattr(self, name) or []:
+                _check_regex(f"{where}.{name}", pat)
+        if not 0 < self.soft_joint_pos_limit <= 1:
+            raise ConfigError(f"{where}.soft_joint_pos_limit: expected in (0, 1], got {self.soft_joint_pos_limit}")
+        if not math.isfinite(self.init_height):
+            raise ConfigError(f"{where}.init_height: expected a finite number, got {self.init_height}")
+
+
+@dataclass
+class InitStateCfg:
+    """Where a reset puts the base: at the env origin (the court frame's origin) plus uniform offsets."""
+
+    pos_xy: float = 0.0  # U(-r, r) on x and y [m]
+    yaw: float = 0.0  # U(-r, r) [rad] (0: facing +x, the net)
+
+    def validate(self, where: str = "env.init_state") -> None:
+        if not (self.pos_xy >= 0 and self.yaw >= 0):
+            raise ConfigError(f"{where}: pos_xy and yaw are half-ranges, expected >= 0, got {self.pos_xy}, {self.yaw}")
+
+
+@dataclass
+class ActuatorRandCfg:
+    """Per-world scales of an actuator group's dynamics, drawn once per world, uniform per joint (None: not
+    randomized). The quantities the system-identification tool fits (friction, damping, armature) and the drive gains."""
+
+    friction: tuple[float, float] | None = None
+    joint_damping: tuple[float, float] | None = None
+    armature: tuple[float, float] | None = None
+    stiffness: tuple[float, float] | None = None  # kp
+    damping: tuple[float, float] | None = None  # kd
+
+    QUANTITIES = ("friction", "joint_damping", "armature", "stiffness", "damping")
+
+    def validate(self, where: str) -> None:
+        for q in self.QUANTITIES:
+            r = getattr(self, q)
+            if r is not None:
+                _check_range(f"{where}.{q}", r, lo=0.0)
 
 
 @dataclass
@@ -121,6 +205,22 @@ class DomainRandCfg:
     added_base_mass_range: tuple[float, float] | None = (-2.0, 5.0)
     push_interval_s: float | None = 8.0
     max_push_vel_xy: float = 0.5
+    # actuator group name -> scales of its dynamics (e.g. {"arm": ActuatorRandCfg(friction=(0.5, 1.5), ...)})
+    actuators: dict[str, ActuatorRandCfg] = field(default_factory=dict)
+
+    def validate(self, where: str = "env.domain_rand") -> None:
+        if self.friction_range is not None:
+            _check_range(f"{where}.friction_range", self.friction_range, lo=0.0)
+        if self.added_base_mass_range is not None:
+            _check_range(f"{where}.added_base_mass_range", self.added_base_mass_range)
+        if self.push_interval_s is not None and not self.push_interval_s > 0:
+            raise ConfigError(f"{where}.push_interval_s: expected > 0 s or None, got {self.push_interval_s}")
+        if not self.max_push_vel_xy >= 0:
+            raise ConfigError(f"{where}.max_push_vel_xy: expected >= 0 m/s, got {self.max_push_vel_xy}")
+        for g, r in self.actuators.items():
+            if not isinstance(r, ActuatorRandCfg):
+                raise ConfigError(f"{where}.actuators.{g}: expected an ActuatorRandCfg, got {type(r).__name__}")
+            r.validate(f"{where}.actuators.{g}")
 
 
 @dataclass
@@ -140,7 +240,9 @@ class EnvCfg:
     # rewards are dropped (they would be astronomically large and wreck the critic) and its solver buffers are cleared
     divergence_joint_vel: float = 100.0
     divergence_base_vel: float = 20.0
-    task: dict[str, Any] = field(default_factory=dict)  # task-specific settings (command ranges, ...)
+    init_state: InitStateCfg = field(default_factory=InitStateCfg)
+    # command terms by name (legged_badminton.envs.base.commands), built and updated in this order
+    commands: dict[str, Any] = field(default_factory=dict)
     # logging statistics (episode sums, task events) accumulate on the device and are emitted as
     # ``extras["episode"]`` every this many steps (one host read each time instead of one per step). Keep it a divisor
     # of the train config's num_steps_per_env (24), so that every iteration logs one whole window.
@@ -171,43 +273,42 @@ class EnvCfg:
         if not (self.divergence_joint_vel > 0 and self.divergence_base_vel > 0):
             raise ConfigError(f"env.divergence_joint_vel / divergence_base_vel: expected > 0, got "
                               f"{self.divergence_joint_vel} / {self.divergence_base_vel}")
-        if self.terrain.max_height_diff < 0:
-            raise ConfigError(f"env.terrain.max_height_diff: expected >= 0 m, got {self.terrain.max_height_diff}")
+        t = self.terrain
+        if t.max_height_diff < 0:
+            raise ConfigError(f"env.terrain.max_height_diff: expected >= 0 m, got {t.max_height_diff}")
+        if not (t.resolution > 0 and t.bump_wavelength > 0 and t.env_spacing > 0):
+            raise ConfigError(f"env.terrain.resolution / bump_wavelength / env_spacing: expected > 0 m, got "
+                              f"{t.resolution} / {t.bump_wavelength} / {t.env_spacing}")
+        self.robot.validate()
+        self.init_state.validate()
+        self.domain_rand.validate()
         for gname, group in self.observations.items():
             if gname not in ("policy", "critic"):
                 raise ConfigError(f"env.observations: group {gname!r} is not one of ['policy', 'critic']")
             for tname, term in group.terms.items():
+                where = f"env.observations.{gname}.{tname}"
                 if not callable(term.func):
-                    raise ConfigError(f"env.observations.{gname}.{tname}.func: expected a function, got {term.func!r}")
+                    raise ConfigError(f"{where}.func: expected a function, got {term.func!r}")
+                _check_number(f"{where}.scale", term.scale)
+                _check_params(where, term.func, term.params)
+                if term.noise is not None and not isinstance(term.noise, NoiseCfg):
+                    raise ConfigError(f"{where}.noise: expected a NoiseCfg or None, got {term.noise!r}")
+                if term.clip is not None and not (_is_number(term.clip) and term.clip > 0):
+                    raise ConfigError(f"{where}.clip: expected a number > 0 or None, got {term.clip!r}")
         if "policy" not in self.observations:
             raise ConfigError("env.observations: a 'policy' group is required")
         for tname, term in self.rewards.items():
+            where = f"env.rewards.{tname}"
             if not callable(term.func):
-                raise ConfigError(f"env.rewards.{tname}.func: expected a function, got {term.func!r}")
-            if not math.isfinite(term.weight):
-                raise ConfigError(f"env.rewards.{tname}.weight: expected a finite number, got {term.weight}")
+                raise ConfigError(f"{where}.func: expected a function, got {term.func!r}")
+            _check_number(f"{where}.weight", term.weight)
+            _check_params(where, term.func, term.params)
+        for cname, term in self.commands.items():
+            from legged_badminton.envs.base.commands import CommandTermCfg
+
+            if not isinstance(term, CommandTermCfg):
+                raise ConfigError(f"env.commands.{cname}: expected a CommandTermCfg, got {type(term).__name__}")
         for cname, term in self.constraints.items():
             f = getattr(term, "func", None)
             if not (callable(f) or isinstance(f, str)):
                 raise ConfigError(f"env.constraints.{cname}.func: expected a function or 'module:function', got {f!r}")
-
-
-def anymal_dynaarm_robot() -> RobotCfg:
-    """ANYmal-D + DynaArm + racket: the paper's robot."""
-    return RobotCfg(
-        asset="anymal_d_dynaarm",
-        init_height=0.62,
-        default_joint_pos={
-            ".._HAA": 0.0, "(LF|RF)_HFE": 0.4, "(LH|RH)_HFE": -0.4, "(LF|RF)_KFE": -0.8, "(LH|RH)_KFE": 0.8,
-            "SH_ROT": 0.0, "SH_FLE": -0.6, "EL_FLE": 2.0, "FA_ROT": 0.0, "WRIST_1": 0.0, "WRIST_2": 0.0,
-        },
-        actuators={"legs": anydrive_legs(), "arm": dynaarm()},
-        termination_contact_bodies=["base"],
-        # the legs above the feet and the arm make no heightfield contacts (below): their ground contacts are
-        # penalized through the probes
-        penalized_contact_bodies=[".._THIGH", ".._SHANK", "shoulder", "upperarm", "elbow", "forearm", "wrist_1", "wrist_2"],
-        # only the feet touch the terrain in the physics: the heightfield narrowphase of the thigh boxes and shank
-        # capsules took 43 % of the GPU physics time (benchmarks/bench_physics_options.py; 1.77x faster physics at
-        # 4096 envs on an H100). Knee and thigh ground contacts are still seen (and penalized) by the probes.
-        terrain_collision_shapes=[".._FOOT"],
-    )

@@ -7,7 +7,9 @@ A step reads top to bottom (legged_gym's shape):
 It implements rsl-rl 5.5.1's VecEnv (observation groups ``policy``/``critic``, ``extras["time_outs"]``,
 per-term episode sums in ``extras["episode"]``, constraint costs in ``extras["costs"]``).
 
-Tasks subclass this and override the hooks ``_task_reset``, ``_task_post_physics`` and ``_task_log``.
+A task is configuration, not a subclass: its command terms (``cfg.commands``: what the robot is told, e.g. swing
+targets and shuttles; ``envs/base/commands.py``), observation, reward and constraint terms. Terms read commands through
+``env.command(name)``.
 """
 
 from __future__ import annotations
@@ -24,10 +26,11 @@ import newton
 from legged_badminton.actuators import ActuatorModel, resolve_actuators
 from legged_badminton.assets import robot_path
 from legged_badminton.envs.base import mdp
+from legged_badminton.envs.base.commands import CommandManager
 from legged_badminton.envs.base.config import EnvCfg
 from legged_badminton.errors import ConfigError
 from legged_badminton.utils.joints import resolve_joint_values
-from legged_badminton.utils.math import quat_mul, quat_rotate, quat_rotate_inv
+from legged_badminton.utils.math import quat_from_yaw, quat_mul, quat_rotate, quat_rotate_inv
 from legged_badminton.utils.random import Uniforms
 from legged_badminton.utils.stats import StatBatch, StepStats
 
@@ -53,10 +56,6 @@ def make_terrain_heights(cfg, size: float, rng: np.random.Generator) -> np.ndarr
 class LeggedEnv:
     """Base environment. ``cfg`` is an :class:`EnvCfg`; ``device`` is ``"cuda[:i]"`` or ``"cpu"``."""
 
-    # the step's torch stages trace under torch.compile (no host reads, no index lists); a task whose code does not
-    # (e.g. one that reads values back) sets this False and runs eagerly under torch_compile="auto"
-    compile_safe: bool = True
-
     def __init__(self, cfg: EnvCfg, device: str = "cpu", headless: bool = True):
         cfg.validate()
         self.cfg = cfg
@@ -72,6 +71,7 @@ class LeggedEnv:
         self._build_model()
         self._build_buffers()
         self._build_managers()
+        self.command_manager = CommandManager(cfg.commands, self)
         self._build_solver()
         self._setup_compile()
         self._reset_envs(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
@@ -105,7 +105,13 @@ class LeggedEnv:
         # default joint configuration (every joint must exist; unmatched joints default to 0)
         self.default_joint_pos_np = np.array(
             resolve_joint_values(cfg.robot.default_joint_pos, self.joint_names, "robot.default_joint_pos", default=0.0))
-        self.actuators_resolved = resolve_actuators(cfg.robot.actuators, self.joint_names)
+        groups = cfg.robot.actuators
+        if cfg.robot.actuator_override is not None:  # identified parameters (sysid diagnose --export-config)
+            from legged_badminton.actuators.overrides import apply_actuator_override, load_actuator_override
+
+            groups = apply_actuator_override(groups, load_actuator_override(cfg.robot.actuator_override))
+        self.actuator_groups = groups
+        self.actuators_resolved = resolve_actuators(groups, self.joint_names)
         self.action_scale_np = np.array(resolve_joint_values(cfg.robot.action_scale, self.joint_names, "robot.action_scale"))
         self.reset_noise_np = np.array(
             resolve_joint_values(cfg.robot.reset_joint_pos_noise, self.joint_names, "robot.reset_joint_pos_noise"))
@@ -118,6 +124,7 @@ class LeggedEnv:
         # sites (sweet spot, camera): shape index within a world -> (body, local transform)
         shape_names = [lbl.rsplit("/", 1)[-1] for lbl in robot.shape_label]
         self._sites = {}
+        self.site_names = []
         for key, name in (("ee", cfg.robot.ee_site), ("camera", cfg.robot.camera_site)):
             if name is None:
                 continue
@@ -125,6 +132,7 @@ class LeggedEnv:
                 raise ConfigError(f"robot.{key}_site: site {name!r} not in {cfg.robot.asset}; sites/shapes: {shape_names}")
             s = shape_names.index(name)
             self._sites[key] = (robot.shape_body[s], np.array(robot.shape_transform[s], dtype=np.float32))
+            self.site_names.append(key)
         self._term_bodies = self._bodies_matching(cfg.robot.termination_contact_bodies, "robot.termination_contact_bodies")
         self._pen_bodies = self._bodies_matching(cfg.robot.penalized_contact_bodies, "robot.penalized_contact_bodies")
         self._contact_probes = self._make_contact_probes(robot)
@@ -204,6 +212,14 @@ class LeggedEnv:
             raise ConfigError(f"{field}: body {name!r} not in the robot; bodies: {self.body_names}")
         return self.body_names.index(name)
 
+    def body_indices(self, patterns: tuple[str, ...], field: str) -> slice | list[int]:
+        """Indices of the bodies matching name patterns (cached; a slice where contiguous), for terms."""
+        cache = self.__dict__.setdefault("_body_index_cache", {})
+        if patterns not in cache:
+            idx = self._bodies_matching(patterns, field)
+            cache[patterns] = _as_slice(idx) or idx
+        return cache[patterns]
+
     def _bodies_matching(self, patterns, field) -> list[int]:
         out = []
         for p in patterns:
@@ -222,10 +238,16 @@ class LeggedEnv:
         probes: dict[str, tuple[list[int], np.ndarray]] = {}
         for key, bodies in (("termination", self._term_bodies), ("penalized", self._pen_bodies)):
             idx, pts = [], []
+            bare = [b for b in bodies if not any(
+                robot.shape_body[s] == b and robot.shape_type[s] in _PROBE_SHAPES
+                and robot.shape_flags[s] & int(newton.ShapeFlags.COLLIDE_SHAPES) for s in range(robot.shape_count))]
+            if bare:
+                raise ConfigError(f"robot.{key}_contact_bodies: body {self.body_names[bare[0]]!r} has no primitive "
+                                  f"collision shape (box, sphere, capsule, cylinder), so its ground contact cannot be "
+                                  f"seen")
             for s in range(robot.shape_count):
                 b = robot.shape_body[s]
-                if b not in bodies or robot.shape_type[s] not in (newton.GeoType.BOX, newton.GeoType.CAPSULE,
-                                                                    newton.GeoType.CYLINDER, newton.GeoType.SPHERE):
+                if b not in bodies or robot.shape_type[s] not in _PROBE_SHAPES:
                     continue
                 if not (robot.shape_flags[s] & int(newton.ShapeFlags.COLLIDE_SHAPES)):
                     continue
@@ -256,7 +278,6 @@ class LeggedEnv:
         self.control = self.model.control()
         self.actuator = ActuatorModel(self.actuators_resolved, self._q_index, self._qd_index, self.coords_per_world,
                                       self.dofs_per_world, n, dev)
-        self.actuator.write_joint_properties(self.model)
         self._randomize_model()
         # zero-copy torch views of the Newton state (state_0 always holds the current state after a step)
         self.joint_q_all = wp.to_torch(self.state_0.joint_q).view(n, self.coords_per_world)
@@ -281,6 +302,7 @@ class LeggedEnv:
         self.actions = torch.zeros(n, a, **f32)
         self.last_actions = torch.zeros(n, a, **f32)
         self.last_joint_vel = torch.zeros(n, a, **f32)
+        self.last_body_vel_z = torch.zeros(n, self.bodies_per_world, **f32)
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
         self.reset_buf = torch.zeros(n, dtype=torch.bool, device=dev)
         self.time_out_buf = torch.zeros(n, dtype=torch.bool, device=dev)
@@ -328,6 +350,34 @@ class LeggedEnv:
             self.model.body_inv_mass.assign((1.0 / mass).reshape(-1))
             self.model.body_inv_inertia.assign(np.linalg.inv(inertia).reshape(-1, 3, 3).astype(np.float32))
             self.added_base_mass = torch.as_tensor(dm, device=self.device)
+        self._randomize_actuators()
+
+    def _randomize_actuators(self) -> None:
+        """Per-world, per-joint scales of the configured actuator groups' dynamics (friction, damping, armature into
+        Newton's joint fields; PD gains into the actuator kernel). ``actuator_rand_params`` (N, k) holds the drawn
+        scales of the randomized (quantity, joint) pairs, for the critic (1 where nothing is drawn: none)."""
+        from legged_badminton.envs.base.config import ActuatorRandCfg
+
+        n, a = self.num_envs, self.num_actions
+        scales = {q: np.ones((n, a)) for q in ActuatorRandCfg.QUANTITIES}
+        drawn = []
+        for gname, rcfg in self.cfg.domain_rand.actuators.items():
+            if gname not in self.actuator_groups:
+                raise ConfigError(f"env.domain_rand.actuators: {gname!r} is not an actuator group; groups: "
+                                  f"{list(self.actuator_groups)}")
+            pats = self.actuator_groups[gname].joint_names
+            cols = [i for i, j in enumerate(self.joint_names) if any(re.fullmatch(p, j) for p in pats)]
+            for q in ActuatorRandCfg.QUANTITIES:
+                rng_q = getattr(rcfg, q)
+                if rng_q is None:
+                    continue
+                draw = self._np_rng.uniform(rng_q[0], rng_q[1], (n, len(cols)))
+                scales[q][:, cols] = draw
+                drawn.append(draw)
+        self.actuator.write_joint_properties(self.model, {q: scales[q] for q in ("friction", "joint_damping", "armature")})
+        self.actuator.set_gain_scales(scales["stiffness"], scales["damping"])
+        self.actuator_rand_params = torch.as_tensor(
+            np.concatenate(drawn, axis=1) if drawn else np.zeros((n, 0)), dtype=torch.float32, device=self.device)
 
     def _build_managers(self) -> None:
         self.reward_terms = {k: t for k, t in self.cfg.rewards.items() if t.weight != 0.0}
@@ -364,8 +414,8 @@ class LeggedEnv:
 
     def _setup_compile(self) -> None:
         mode = self.cfg.torch_compile
-        self.torch_compiled = mode == "always" or (
-            mode == "auto" and torch.device(self.device).type == "cuda" and self.compile_safe)
+        # the stages trace under torch.compile: no host reads, no index lists, random numbers from the block
+        self.torch_compiled = mode == "always" or (mode == "auto" and torch.device(self.device).type == "cuda")
         stages = (self._pre_physics, self._post_physics, self._after_reset)
         if self.torch_compiled:
             # static shapes; the push flag is the only Python value the stages branch on (two graphs). Dynamo keeps
@@ -460,6 +510,7 @@ class LeggedEnv:
     def _pre_physics(self, actions: torch.Tensor) -> None:
         self.last_actions.copy_(self.actions)
         self.last_joint_vel.copy_(self.joint_vel)
+        self.last_body_vel_z.copy_(self.body_qd[:, :, 2])
         self.actions.copy_(torch.clamp(actions, -100.0, 100.0))
         self.actuator.target.copy_(self.default_joint_pos + self.action_scale * self.actions)
 
@@ -472,11 +523,11 @@ class LeggedEnv:
         push_u = rng.take(2)  # taken every step: the block's layout must not depend on the push schedule
         if push:
             self._push_robots(push_u)
-        self._task_post_physics(rng)
+        self.command_manager.update(rng)
         self._check_termination()
         self._compute_rewards()
         stats = StatBatch()
-        self._task_log(stats)
+        self.command_manager.log(stats)
         if self.constraint_manager is not None:
             # like its rewards, a diverged world's costs are meaningless (and may be NaN): drop them
             self.costs = torch.where(self.diverged[:, None], 0.0, self.constraint_manager.compute(self))
@@ -524,6 +575,20 @@ class LeggedEnv:
         com = bq[:, :3] + quat_rotate(bq[:, 3:7], self._body_com[:, b])
         v = self.body_qd[:, b, :3] + torch.cross(self.body_qd[:, b, 3:6], p - com, dim=-1)
         return p, q, v
+
+    def site_frame(self, key: str) -> tuple[int, torch.Tensor]:
+        """(body index, local transform (7,): position + xyzw quaternion) of a named site (``ee``, ``camera``)."""
+        if key not in self._sites_t:
+            raise ConfigError(f"robot: site {key!r} is not configured; sites: {self.site_names}")
+        return self._sites_t[key]
+
+    def site_body_ang_vel(self, key: str) -> torch.Tensor:
+        """(N, 3) world angular velocity of the body carrying a named site (a rigid camera turns with it)."""
+        return self.body_qd[:, self._sites_t[key][0], 3:6]
+
+    def command(self, name: str):
+        """The command term ``name`` (``cfg.commands``)."""
+        return self.command_manager[name]
 
     def terrain_height(self, xy: torch.Tensor) -> torch.Tensor:
         """Bilinear terrain height at world (x, y) (rows along y, columns along x, as MuJoCo's hfield)."""
@@ -620,8 +685,11 @@ class LeggedEnv:
         jq = self.joint_q_all
         jq[:, self._q_sel] = torch.where(m1, q, jq[:, self._q_sel])
         if self.has_floating_base:
-            jq[:, 0:3] = torch.where(m1, self.env_origins + self._init_offset, jq[:, 0:3])
-            jq[:, 3:7] = torch.where(m1, self._quat_identity, jq[:, 3:7])
+            init = self.cfg.init_state
+            pose_u = rng.take(3) * 2 - 1
+            xy = torch.cat([pose_u[:, :2] * init.pos_xy, torch.zeros(n, 1, device=self.device)], dim=-1)
+            jq[:, 0:3] = torch.where(m1, self.env_origins + self._init_offset + xy, jq[:, 0:3])
+            jq[:, 3:7] = torch.where(m1, quat_from_yaw(pose_u[:, 2] * init.yaw), jq[:, 3:7])
         self.joint_qd_all.masked_fill_(m1, 0.0)
         self.actuator.target.copy_(torch.where(m1, q, self.actuator.target))
         self._world_mask_buf[:n] = mask  # read by _reset_warp (written here, before its Warp section)
@@ -637,11 +705,11 @@ class LeggedEnv:
     def _reset_rest(self, mask: torch.Tensor, rng: Uniforms) -> None:
         # the actuator outputs still hold the last step's (observed: arm current, torques; NaN after a divergence)
         for buf in (self.actuator.tau_motor, self.actuator.omega_motor, self.actuator.tau_joint, self.actuator.current,
-                    self.actions, self.last_actions, self.last_joint_vel):
+                    self.actions, self.last_actions, self.last_joint_vel, self.last_body_vel_z):
             buf.masked_fill_(mask.view(-1, *([1] * (buf.dim() - 1))), 0.0)
         self.episode_length_buf.masked_fill_(mask, 0)
         self._refresh()
-        self._task_reset(mask, rng)
+        self.command_manager.reset(mask, rng)
 
     # ------------------------------------------------------------------------------------------------ obs
     def _compute_observations(self) -> None:
@@ -665,19 +733,11 @@ class LeggedEnv:
             groups[gname] = torch.where(self.diverged[:, None], torch.nan_to_num(g, 0.0, 0.0, 0.0), g)
         return groups
 
-    # ------------------------------------------------------------------------------------------------ hooks
-    def _task_reset(self, mask: torch.Tensor, rng: Uniforms) -> None:
-        """The task's part of a reset of the envs where ``mask`` (num_envs,) bool is set (select, never index).
-        Random numbers come from ``rng.take(k)`` (never ``torch.rand``: see utils/random.py)."""
-
-    def _task_post_physics(self, rng: Uniforms) -> None:
-        pass
-
-    def _task_log(self, stats: StatBatch) -> None:
-        """Add this step's task statistics to ``stats`` (``add_mean(key, values, mask)``)."""
-
     def close(self) -> None:
         pass
+
+
+_PROBE_SHAPES = (newton.GeoType.BOX, newton.GeoType.CAPSULE, newton.GeoType.CYLINDER, newton.GeoType.SPHERE)
 
 
 def _as_slice(idx: list[int]) -> slice | None:

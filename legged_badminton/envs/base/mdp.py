@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from legged_badminton.utils.math import quat_rotate_inv
+from legged_badminton.utils.math import quat_rotate_inv, yaw_from_quat
 
 
 # ------------------------------------------------------------------------------------------------ observations
@@ -87,3 +87,34 @@ def termination(env) -> torch.Tensor:
 
 def base_orientation_l2(env) -> torch.Tensor:
     return torch.sum(env.projected_gravity[:, :2] ** 2, dim=1)
+
+
+def joint_vel_limits(env, soft_ratio: float = 0.9) -> torch.Tensor:
+    """Joint speed above ``soft_ratio`` x the velocity limit (a soft constraint, as the paper treats velocity limits)."""
+    return torch.sum((env.joint_vel.abs() - soft_ratio * env.actuator.velocity_limit).clamp(min=0), dim=1)
+
+
+def link_z_acc_l2(env, bodies: list[str] | None = None) -> torch.Tensor:
+    """The paper's impact term: sum over links of the squared vertical acceleration (finite difference over the
+    control step); ``bodies``: name patterns of the links (None: all)."""
+    acc = (env.body_qd[:, :, 2] - env.last_body_vel_z) / env.dt
+    if bodies is not None:
+        acc = acc[:, env.body_indices(tuple(bodies), "rewards.impact.params.bodies")]
+    return torch.sum(acc**2, dim=1)
+
+
+# ------------------------------------------------------------------------------------------------ court frame
+def heading(env) -> torch.Tensor:
+    """The robot's heading in the court frame (cos yaw, sin yaw); the court frame has the world's axes."""
+    yaw = yaw_from_quat(env.base_quat)
+    return torch.stack([torch.cos(yaw), torch.sin(yaw)], dim=-1)
+
+
+def base_pos_court(env) -> torch.Tensor:
+    """Base position (x, y) in the court frame (origin at the env origin)."""
+    return env.base_pos[:, :2] - env.env_origins[:, :2]
+
+
+def actuator_rand_params(env) -> torch.Tensor:
+    """The drawn actuator-dynamics scales (domain randomization), critic only."""
+    return env.actuator_rand_params

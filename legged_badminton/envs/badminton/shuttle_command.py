@@ -1,0 +1,217 @@
+"""The shuttle command: the shuttlecocks of the episode and what the robot perceives of them.
+
+It owns the pre-sampled trajectory pool (supplement "Shuttle Trajectory Sampling": launch near the opponent's court
+centre, in the court frame) and the perception in the loop (``legged_badminton.perception.SimulatedPerception``: the
+camera at 60 fps with latency, the regressed noise model, the deployment EKF, the linearised interception).
+
+For the swing command it is the *source* of the interceptions: for a swing at time T and height h it picks a
+trajectory and places it in the env's court frame without moving it: the interception point is where that
+trajectory really descends through h (court-scale targets, beside and behind the robot), and the launch happens
+at T minus the trajectory's time to reach it (t_hidden, critic only). It holds the current and the next shuttle;
+at a swing the next one becomes current and the filter starts a new track.
+
+``perception="ground_truth"`` gives the swing command the true interception from the launch on (the paper's
+"No Perception Behavior" baseline and Level I's ground-truth command); the camera still runs (its observation rows
+stay), only the command ignores it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import torch
+
+from legged_badminton.envs.base.commands import CommandTerm, CommandTermCfg
+from legged_badminton.errors import ConfigError
+from legged_badminton.perception import (CameraConfig, EKFConfig, NoiseModelCoefficients, SimulatedPerception,
+                                         TrajectoryPool, TrajectoryPoolConfig)
+from legged_badminton.perception.camera_stream import CameraStreamConfig
+from legged_badminton.perception.geometry import matrix_to_quat
+from legged_badminton.perception.trajectory_pool import ShuttleTrack
+from legged_badminton.utils.math import quat_mul
+
+# optical frame (x right, y down, z forward) in the robot's camera-site frame (x forward, y left, z up)
+_SITE_TO_OPTICAL = torch.tensor([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+_TRACK_FIELDS = ("idx", "t_launch", "offset", "t_swing", "intercept", "intercept_vel")
+
+
+@dataclass
+class ShuttleCommandCfg(CommandTermCfg):
+    pool: TrajectoryPoolConfig = field(default_factory=lambda: TrajectoryPoolConfig(num_trajectories=4096))
+    pool_seed: int = 0  # the pool is data (like the terrain): fixed by its own seed
+    perception: str = "ekf"  # "ekf": the command is what the filter estimates; "ground_truth": the true one
+    camera_hfov_deg: float = 80.0  # ZED X with the narrow lens (the paper chose a narrower FOV)
+    camera_vfov_deg: float = 52.0
+    stream: CameraStreamConfig = field(default_factory=CameraStreamConfig)
+    ekf: EKFConfig = field(default_factory=EKFConfig)
+    noise_model: str | None = None  # JSON of noise-model coefficients (perception fit-noise); None: shipped default
+    min_updates: int = 3  # filter updates before the estimate is trusted (deployment pipeline)
+    hold_s: float = 2.0  # the last estimate is kept this long after the last detection (paper)
+    apex_margin: float = 0.05  # m: trajectories must rise this far above the highest swing height
+
+    def term_class(self) -> type:
+        return ShuttleCommand
+
+    def __post_init__(self):
+        if self.perception not in ("ekf", "ground_truth"):
+            raise ConfigError(f"commands.shuttle.perception: expected 'ekf' or 'ground_truth', got {self.perception!r}")
+        if not (0 < self.camera_hfov_deg < 180 and 0 < self.camera_vfov_deg < 180):
+            raise ConfigError(f"commands.shuttle.camera_hfov_deg/camera_vfov_deg: expected in (0, 180), got "
+                              f"{self.camera_hfov_deg}, {self.camera_vfov_deg}")
+        if not (isinstance(self.min_updates, int) and self.min_updates >= 1):
+            raise ConfigError(f"commands.shuttle.min_updates: expected an integer >= 1, got {self.min_updates!r}")
+        if not self.hold_s >= 0:
+            raise ConfigError(f"commands.shuttle.hold_s: expected >= 0 s, got {self.hold_s}")
+
+
+class ShuttleCommand(CommandTerm):
+    cfg: ShuttleCommandCfg
+
+    def __init__(self, cfg: ShuttleCommandCfg, env, name: str):
+        super().__init__(cfg, env, name)
+        n, dev = self.num_envs, self.device
+        pool_cfg = TrajectoryPoolConfig(**{**cfg.pool.__dict__, "dt": env.dt})
+        gen = torch.Generator()
+        gen.manual_seed(cfg.pool_seed)
+        self.pool = TrajectoryPool.generate(pool_cfg, gen, device=dev)
+        if "camera" not in env.site_names:
+            raise ConfigError("robot.camera_site: the shuttle command needs a camera site on the robot")
+        _, tf = env.site_frame("camera")
+        self._optical_in_site = matrix_to_quat(_SITE_TO_OPTICAL).to(dev)
+        self._cam_offset = tf[:3]
+        noise = NoiseModelCoefficients.from_json(cfg.noise_model) if cfg.noise_model else None
+        cam = CameraConfig(hfov_deg=cfg.camera_hfov_deg, vfov_deg=cfg.camera_vfov_deg)
+        self.perception = SimulatedPerception(n, env.dt, device=dev, camera=cam, noise=noise, ekf=cfg.ekf,
+                                              stream=cfg.stream, min_updates=cfg.min_updates, hold_time=cfg.hold_s)
+        self.tag = torch.zeros(n, dtype=torch.long, device=dev)  # shuttles since the reset (frames carry it)
+        self.cur, self.nxt = self._empty_track(), self._empty_track()
+        self.keep = None  # pool indices usable for the swing heights (prepare)
+        self.last = None  # the last perception step (observations)
+        self.shuttle_pos = torch.zeros(n, 3, device=dev)  # the current shuttle now (for logging and playback)
+
+    def _empty_track(self) -> ShuttleTrack:
+        n, dev = self.num_envs, self.device
+        return ShuttleTrack(idx=torch.zeros(n, dtype=torch.long, device=dev), t_launch=torch.full((n,), 1e6, device=dev),
+                            offset=torch.zeros(n, 3, device=dev), t_swing=torch.full((n,), 1e6, device=dev),
+                            intercept=torch.zeros(n, 3, device=dev), intercept_vel=torch.zeros(n, 3, device=dev))
+
+    # ---------------------------------------------------------------------------------------------- the source API
+    def prepare(self, height_range: tuple[float, float]) -> None:
+        """Called by the swing command with its swing-height range: keep the trajectories that descend through every
+        height of the range and tabulate their crossing times (2 cm grid, linearly interpolated)."""
+        lo, hi = height_range
+        grid = torch.linspace(lo, hi, max(int(math.ceil((hi - lo) / 0.02)) + 1, 2), device=self.device)
+        m = len(self.pool)
+        idx = torch.arange(m, device=self.device)
+        times, ok = [], torch.ones(m, dtype=torch.bool, device=self.device)
+        for h in grid:
+            t, found = self.pool.crossing_time(idx, torch.full((m,), float(h), device=self.device))
+            times.append(t)
+            ok &= found
+        ok &= self.pool.apex >= hi + self.cfg.apex_margin
+        if not bool(ok.any()):
+            raise ConfigError(f"commands.shuttle.pool: no trajectory of the pool descends through swing heights "
+                              f"{lo:.2f}-{hi:.2f} m (highest apex {float(self.pool.apex.max()):.2f} m)")
+        self.keep = idx[ok]
+        self._cross_t = torch.stack(times, dim=1)[ok]  # (M_keep, H)
+        self._grid = (lo, (hi - lo) / (len(grid) - 1), len(grid))
+
+    def _crossing(self, k: torch.Tensor, height: torch.Tensor) -> torch.Tensor:
+        lo, step, count = self._grid
+        f = ((height - lo) / step).clamp(0, count - 1 - 1e-4) if step > 0 else torch.zeros_like(height)
+        i0 = f.floor().long()
+        w = f - i0.float()
+        i1 = (i0 + 1).clamp(max=count - 1)
+        t = self._cross_t
+        return t[k, i0] * (1 - w) + t[k, i1] * w
+
+    def sample(self, mask: torch.Tensor, which: str, height: torch.Tensor, swing_time: torch.Tensor, rng):
+        """A shuttle for the ``which`` slot ("current"/"next") where ``mask``: descending through ``height`` at
+        ``swing_time`` in the env's court frame. Returns the interception point and the shuttle velocity there."""
+        env = self.env
+        k = (rng.take1() * len(self.keep)).long().clamp(max=len(self.keep) - 1)
+        idx = self.keep[k]
+        t_launch = swing_time - self._crossing(k, height)
+        offset = torch.cat([env.env_origins[:, :2], torch.zeros(self.num_envs, 1, device=self.device)], dim=-1)
+        tr = ShuttleTrack(idx=idx, t_launch=t_launch, offset=offset, t_swing=swing_time,
+                          intercept=offset, intercept_vel=offset)
+        p, v, _ = self.pool.lookup(tr, swing_time)
+        tr.intercept, tr.intercept_vel = p, v
+        slot = self.cur if which == "current" else self.nxt
+        new = self._select(mask, tr, slot)
+        if which == "current":
+            self.cur = new
+        else:
+            self.nxt = new
+        return p, v
+
+    @staticmethod
+    def _select(mask: torch.Tensor, new: ShuttleTrack, old: ShuttleTrack) -> ShuttleTrack:
+        out = {}
+        for f in _TRACK_FIELDS:
+            a, b = getattr(new, f), getattr(old, f)
+            out[f] = torch.where(mask.view(-1, *([1] * (a.dim() - 1))), a, b)
+        return ShuttleTrack(**out)
+
+    def promote(self, mask: torch.Tensor) -> None:
+        """The next shuttle becomes the current one; the next slot is parked until the swing command draws again."""
+        self.cur = self._select(mask, self.nxt, self.cur)
+        self.nxt = self._select(mask, self._empty_track(), self.nxt)
+        self.tag = self.tag + mask.long()
+        self.perception.new_target(mask)
+
+    def estimate(self):
+        """The perceived interception, or None when the command is the ground truth."""
+        return None if self.cfg.perception == "ground_truth" else self.perception.estimate
+
+    def visible(self) -> torch.Tensor:
+        """(N,) the current shuttle has been launched (when a ground-truth command becomes known)."""
+        return self.time >= self.cur.t_launch
+
+    def hidden_times(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(N,) time until the current and the next shuttle are launched (0 once launched): critic only."""
+        t = self.time
+        return (self.cur.t_launch - t).clamp_min(0.0), (self.nxt.t_launch - t).clamp_min(0.0)
+
+    # ---------------------------------------------------------------------------------------------- life cycle
+    def reset(self, mask: torch.Tensor, rng) -> None:
+        if self.keep is None:
+            raise ConfigError(f"commands.{self.name}: no swing command uses it as its source (it has no heights)")
+        self.tag = self.tag.masked_fill(mask, 0)
+        self.perception.reset(mask, rng.take(2))
+        # park both slots until the swing command draws (a standing env keeps them: never launched)
+        far = self._empty_track()
+        self.cur, self.nxt = self._select(mask, far, self.cur), self._select(mask, far, self.nxt)
+        self.last = None
+
+    def update(self, rng) -> None:
+        cam_pos, cam_quat, cam_ang_vel = self.camera_pose()
+        cur = self.cur
+
+        def shuttle_at(t):
+            return self.pool.lookup(cur, t)
+
+        self.last = self.perception.step(self.time, cam_pos, cam_quat, cam_ang_vel, shuttle_at, cur.intercept,
+                                         cur.intercept_vel, cur.t_swing, self.tag, rng.take(4))
+        self.shuttle_pos = self.pool.lookup(cur, self.time)[0]
+
+    def camera_pose(self):
+        """Optical-frame pose of the camera site (world) and its angular velocity (that of its body)."""
+        env = self.env
+        pos, quat, _ = env.site_state("camera")
+        quat = quat_mul(quat, self._optical_in_site.expand_as(quat))
+        return pos, quat, env.site_body_ang_vel("camera")
+
+    def log(self, stats) -> None:
+        if self.last is None:
+            return
+        est = self.perception.estimate
+        stats.add_mean("Perception/detection_rate_in_fov", self.last.detected, self.last.delivered_in_fov)
+        stats.add_mean("Perception/in_fov", self.last.in_fov, self.time >= self.cur.t_launch)
+        err = torch.linalg.vector_norm(est.point - self.cur.intercept, dim=-1)
+        stats.add_mean("Perception/interception_error", err, est.valid)
+        stats.add_mean("Perception/estimate_valid", est.valid, self.time >= self.cur.t_launch)
+
+    def debug_vis(self, vis, env_ids: list[int]) -> None:
+        vis.shuttle_command(self, env_ids)
