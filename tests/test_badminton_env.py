@@ -2,11 +2,13 @@
 deployment perception classes run in the loop, the actor sees no critic-only or ground-truth quantity."""
 
 import dataclasses
+import math
 
 import pytest
 import torch
 
 from legged_badminton.envs import get_task
+from legged_badminton.envs.badminton.config import STANDING_AFTER_LAST_SWING_S
 from legged_badminton.perception import ShuttleEKF, ShuttlePerceptionPipeline
 from legged_badminton.perception.flight import ShuttleFlightModel
 
@@ -20,6 +22,8 @@ def small_badminton_cfg(n=3, **swing):
     sh = cfg.commands["shuttle"]
     cfg.commands["shuttle"] = dataclasses.replace(sh, pool=dataclasses.replace(sh.pool, num_trajectories=256))
     cfg.commands["swing"] = dataclasses.replace(cfg.commands["swing"], **swing)
+    if swing:  # the episode still fits the schedule (as badminton_env_cfg sizes it)
+        cfg.episode_length_s = math.ceil(cfg.commands["swing"].last_swing_s() + STANDING_AFTER_LAST_SWING_S)
     return cfg
 
 
@@ -88,3 +92,32 @@ def test_diverged_world_costs_are_dropped():
     assert done.tolist() == [False, True]
     assert torch.isfinite(extras["costs"]).all() and torch.isfinite(rew).all()
     assert extras["costs"][1].abs().sum() == 0
+
+
+def test_badminton_stages_trace_without_graph_breaks_and_step_like_eager():
+    """The whole badminton step (commands, perception with the EKF and the interception estimate, rewards, resets)
+    traces under torch.compile without a graph break and steps like the eager code. The trace is checked with the
+    aot_eager backend (Inductor's code generation costs minutes on a CPU; the GPU runs it)."""
+    import torch._dynamo as dynamo
+
+    def rollout(mode):
+        cfg = small_badminton_cfg(2, standing_ratio=0.0, first_swing_s=(0.3, 0.3), swing_interval_s=(0.2, 0.2))
+        cfg.episode_length_s = 0.45  # a reset inside the rollout
+        cfg.torch_compile, cfg.torch_compile_backend = mode, "aot_eager"
+        cfg.domain_rand.push_interval_s = 0.05
+        e = get_task("anymal_badminton").env_class(cfg, device="cpu")
+        g = torch.Generator().manual_seed(3)
+        out = []
+        for _ in range(60):
+            obs, rew, done, _ = e.step(torch.randn(2, e.num_actions, generator=g) * 0.3)
+            out.append(torch.cat([obs["policy"].flatten(), obs["critic"].flatten(), rew, done.float()]))
+        return e, torch.stack(out)
+
+    dynamo.reset()
+    dynamo.utils.counters.clear()
+    env_e, eager = rollout("never")
+    env_c, compiled = rollout("always")
+    assert env_c.torch_compiled and not env_e.torch_compiled
+    assert not dynamo.utils.counters["graph_break"], dict(dynamo.utils.counters["graph_break"])
+    assert torch.allclose(eager, compiled, atol=1e-4, rtol=1e-4)
+    assert float(compiled[:, -2:].sum()) == 2  # both envs were reset inside the rollout (step 45), after a swing (30)

@@ -191,6 +191,25 @@ class TrajectoryPool:
         t = (k0.to(z.dtype) + s) * self.dt
         return t, found
 
+    def crossing_table(self, heights: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(M, H) time after launch at which every stored trajectory first descends through each of ``heights``
+        (H,), and a found mask: :meth:`crossing_time` for the whole pool and a grid of heights at once."""
+        z = self.pos[..., 2]  # (M, T)
+        h = heights.to(z.dtype).view(1, 1, -1)
+        valid = (torch.arange(z.shape[1] - 1, device=z.device)[None, :] < (self.length - 1)[:, None])[..., None]
+        desc = (z[:, :-1, None] >= h) & (z[:, 1:, None] < h) & valid  # (M, T-1, H)
+        found = desc.any(dim=1)
+        k0 = desc.float().argmax(dim=1)  # (M, H)
+        m, n_h = k0.shape
+        idx = torch.arange(m, device=z.device)[:, None].expand(m, n_h).reshape(-1)
+        k0f, hf = k0.reshape(-1), heights.to(z.dtype).repeat(m)
+        z0, z1 = z[idx, k0f], z[idx, (k0f + 1).clamp(max=z.shape[1] - 1)]
+        s = ((z0 - hf) / (z0 - z1).clamp_min(1e-12)).clamp(0, 1)
+        for _ in range(2):  # Newton on the cubic Hermite z(s), as crossing_time
+            p, v = self._hermite(idx, k0f, s)
+            s = (s - (p[:, 2] - hf) / (v[:, 2] * self.dt).clamp_max(-1e-9)).clamp(0, 1)
+        return ((k0f.to(z.dtype) + s) * self.dt).view(m, n_h), found
+
     def align(self, idx: torch.Tensor, swing_height: torch.Tensor, swing_time: torch.Tensor,
               xy_offset: torch.Tensor | None = None) -> ShuttleTrack:
         """Pad and translate trajectories so they descend through ``swing_height`` (N,) at env time ``swing_time``.

@@ -32,3 +32,12 @@ def court_lines() -> list[tuple[tuple[float, float], tuple[float, float]]]:
     lines.append(((BACK_X, 0.0), (SHORT_SERVICE_X, 0.0)))  # centre lines
     lines.append(((NET_X + 1.98, 0.0), (OPPONENT_BACK_X, 0.0)))
     return lines
+
+
+def court_origin(env):
+    """(N, 3) the court frame's origin of every env in the world: the env origin on the floor plane z = 0 (the
+    terrain's bumps rise 0-6 cm above it; shuttle heights are world heights)."""
+    import torch
+
+    o = env.env_origins
+    return torch.cat([o[:, :2], torch.zeros_like(o[:, 2:])], dim=-1)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import torch
 
+from legged_badminton.envs.badminton.court import court_origin
 from legged_badminton.envs.badminton.swing_command import racket_normal
 from legged_badminton.errors import ConfigError
 from legged_badminton.utils.math import quat_rotate_inv
@@ -67,7 +68,7 @@ def hidden_times(env, command: str = "shuttle") -> torch.Tensor:
 
 def ee_state_court(env) -> torch.Tensor:
     """Sweet-spot position and velocity in the court frame."""
-    return torch.cat([env.ee_pos_w - env.env_origins, env.ee_vel_w], dim=-1)
+    return torch.cat([env.ee_pos_w - court_origin(env), env.ee_vel_w], dim=-1)
 
 
 def racket_facing(env) -> torch.Tensor:
@@ -78,7 +79,7 @@ def racket_facing(env) -> torch.Tensor:
 def next_command(env, command: str = "swing") -> torch.Tensor:
     """cmd_next: the next target's position (court frame), racket velocity and normal (zero without one)."""
     n = env.command(command).nxt
-    rows = torch.cat([n.pos - env.env_origins, n.vel, n.normal], dim=-1)
+    rows = torch.cat([n.pos - court_origin(env), n.vel, n.normal], dim=-1)
     return torch.where(n.active.unsqueeze(-1), rows, 0.0)
 
 

@@ -86,7 +86,7 @@ class ShuttleCommand(CommandTerm):
                                               stream=cfg.stream, min_updates=cfg.min_updates, hold_time=cfg.hold_s)
         self.tag = torch.zeros(n, dtype=torch.long, device=dev)  # shuttles since the reset (frames carry it)
         self.cur, self.nxt = self._empty_track(), self._empty_track()
-        self.keep = None  # pool indices usable for the swing heights (prepare)
+        self._grid = None  # the crossing-time table (prepare)
         self.last = None  # the last perception step (observations)
         self.shuttle_pos = torch.zeros(n, 3, device=dev)  # the current shuttle now (for logging and playback)
 
@@ -98,41 +98,36 @@ class ShuttleCommand(CommandTerm):
 
     # ---------------------------------------------------------------------------------------------- the source API
     def prepare(self, height_range: tuple[float, float]) -> None:
-        """Called by the swing command with its swing-height range: keep the trajectories that descend through every
-        height of the range and tabulate their crossing times (2 cm grid, linearly interpolated)."""
+        """Called by the swing command with its swing-height range: tabulate every trajectory's descending crossing
+        time on a 2 cm grid of the range (linearly interpolated). A swing at height h draws among the trajectories
+        whose apex is ``apex_margin`` above h (the pool sorted by apex once; no host read per draw)."""
         lo, hi = height_range
+        if float(self.pool.apex.max()) < hi + self.cfg.apex_margin:
+            raise ConfigError(f"commands.shuttle.pool: no trajectory rises {self.cfg.apex_margin} m above the highest "
+                              f"swing height {hi:.2f} m (highest apex {float(self.pool.apex.max()):.2f} m)")
         grid = torch.linspace(lo, hi, max(int(math.ceil((hi - lo) / 0.02)) + 1, 2), device=self.device)
-        m = len(self.pool)
-        idx = torch.arange(m, device=self.device)
-        times, ok = [], torch.ones(m, dtype=torch.bool, device=self.device)
-        for h in grid:
-            t, found = self.pool.crossing_time(idx, torch.full((m,), float(h), device=self.device))
-            times.append(t)
-            ok &= found
-        ok &= self.pool.apex >= hi + self.cfg.apex_margin
-        if not bool(ok.any()):
-            raise ConfigError(f"commands.shuttle.pool: no trajectory of the pool descends through swing heights "
-                              f"{lo:.2f}-{hi:.2f} m (highest apex {float(self.pool.apex.max()):.2f} m)")
-        self.keep = idx[ok]
-        self._cross_t = torch.stack(times, dim=1)[ok]  # (M_keep, H)
+        self._cross_t = self.pool.crossing_table(grid)[0]  # (M, H); entries above a trajectory's apex are never read
         self._grid = (lo, (hi - lo) / (len(grid) - 1), len(grid))
+        self._apex_sorted, self._apex_order = torch.sort(self.pool.apex)
 
-    def _crossing(self, k: torch.Tensor, height: torch.Tensor) -> torch.Tensor:
+    def _crossing(self, idx: torch.Tensor, height: torch.Tensor) -> torch.Tensor:
         lo, step, count = self._grid
         f = ((height - lo) / step).clamp(0, count - 1 - 1e-4) if step > 0 else torch.zeros_like(height)
         i0 = f.floor().long()
         w = f - i0.float()
         i1 = (i0 + 1).clamp(max=count - 1)
         t = self._cross_t
-        return t[k, i0] * (1 - w) + t[k, i1] * w
+        return t[idx, i0] * (1 - w) + t[idx, i1] * w
 
     def sample(self, mask: torch.Tensor, which: str, height: torch.Tensor, swing_time: torch.Tensor, rng):
         """A shuttle for the ``which`` slot ("current"/"next") where ``mask``: descending through ``height`` at
         ``swing_time`` in the env's court frame. Returns the interception point and the shuttle velocity there."""
         env = self.env
-        k = (rng.take1() * len(self.keep)).long().clamp(max=len(self.keep) - 1)
-        idx = self.keep[k]
-        t_launch = swing_time - self._crossing(k, height)
+        m = len(self.pool)
+        count = m - torch.searchsorted(self._apex_sorted, height + self.cfg.apex_margin, right=True)
+        pick = m - count + (rng.take1() * count).long().clamp(max=count - 1)
+        idx = self._apex_order[pick]
+        t_launch = swing_time - self._crossing(idx, height)
         offset = torch.cat([env.env_origins[:, :2], torch.zeros(self.num_envs, 1, device=self.device)], dim=-1)
         tr = ShuttleTrack(idx=idx, t_launch=t_launch, offset=offset, t_swing=swing_time,
                           intercept=offset, intercept_vel=offset)
@@ -176,7 +171,7 @@ class ShuttleCommand(CommandTerm):
 
     # ---------------------------------------------------------------------------------------------- life cycle
     def reset(self, mask: torch.Tensor, rng) -> None:
-        if self.keep is None:
+        if self._grid is None:
             raise ConfigError(f"commands.{self.name}: no swing command uses it as its source (it has no heights)")
         self.tag = self.tag.masked_fill(mask, 0)
         self.perception.reset(mask, rng.take(2))

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import torch
 
+from legged_badminton.envs.badminton.court import court_origin
 from legged_badminton.envs.badminton.deflection import NOMINAL_INCOMING, face_normal_for
 from legged_badminton.envs.base.commands import CommandTerm, CommandTermCfg
 from legged_badminton.errors import ConfigError
@@ -304,7 +305,7 @@ class SwingCommand(CommandTerm):
         """The swings of this step, one row each (for evaluation; selecting them reads the device): errors against
         the true target, the target and the racket's state (court frame), and the env index."""
         e = self.swing_event
-        origin = self.env.env_origins
+        origin = court_origin(self.env)
         rows = {
             "env": torch.arange(self.num_envs, device=self.device),
             "position_error": self.swing_pos_error,

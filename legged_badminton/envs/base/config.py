@@ -250,6 +250,9 @@ class EnvCfg:
     # torch.compile the env's torch stages (fused kernels instead of ~1000 small launches per step): "auto" (on
     # CUDA, for envs whose code allows it), "always" (also on the CPU; the tests check it against eager), "never"
     torch_compile: str = "auto"
+    # torch.compile backend of those stages; the CPU tests trace with "aot_eager" (Dynamo + AOTAutograd, no code
+    # generation: the same graph capture in seconds instead of minutes of Inductor compilation)
+    torch_compile_backend: str = "inductor"
 
     def __post_init__(self):
         self.validate()

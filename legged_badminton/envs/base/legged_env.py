@@ -424,7 +424,7 @@ class LeggedEnv:
             import torch._dynamo as dynamo
 
             dynamo.config.recompile_limit = max(dynamo.config.recompile_limit, 64)
-            stages = tuple(torch.compile(f, dynamic=False) for f in stages)
+            stages = tuple(torch.compile(f, dynamic=False, backend=self.cfg.torch_compile_backend) for f in stages)
         self._stage_pre, self._stage_post_physics, self._stage_after_reset = stages
 
     def _warp_section(self):
