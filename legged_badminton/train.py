@@ -1,40 +1,107 @@
-"""Train a registered task: ``python legged_badminton/train.py --task=anymal_reach``."""
+"""Train a registered task: ``python legged_badminton/train.py --task=anymal_reach`` (or ``lb-train``).
+
+Multi-GPU: ``torchrun --nproc_per_node=N legged_badminton/train.py --task=anymal_badminton --distributed``.
+Ctrl-C or SIGTERM stops after the iteration under way and saves it (exit 130 / 143); a second one stops at once.
+"""
 
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 if __package__ in (None, ""):  # run as a script: make the repository importable without installation
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from legged_badminton.utils.cli import build_cfgs, find_checkpoint, make_parser, new_run_dir, run_cli, seed_everything
+from legged_badminton import REPO_ROOT
+from legged_badminton.errors import ConfigError
+from legged_badminton.rl import distributed
+from legged_badminton.rl.loading import build_env, build_runner, choose_checkpoint
+from legged_badminton.rl.stop import GracefulStop
+from legged_badminton.utils.atomic import check_output_dir
+from legged_badminton.utils.cli import (EXIT_SIGINT, EXIT_SIGTERM, Stopped, build_cfgs, cli_notes, make_parser,
+                                        run_cli, seed_everything)
+from legged_badminton.utils.progress import configure_warp_output, note
+from legged_badminton.utils.runs import discard_if_unused, manifest, new_run_dir, write_run_params
 
 
-def main(argv=None):
-    args = make_parser("Train a legged_badminton task with rsl-rl.").parse_args(argv)
-    spec, env_cfg, train_cfg, device = build_cfgs(args)
-    seed_everything(train_cfg.seed)
-    from rsl_rl.runners import OnPolicyRunner
+@dataclass
+class TrainResult:
+    log_dir: Path | None  # None on ranks other than 0
+    runner: object
+    iterations: int
+    stopped_by: str | None = None  # "SIGINT" / "SIGTERM" when a signal ended the run early
 
-    print(f"[train] task={spec.name} device={device} num_envs={env_cfg.num_envs} "
-          f"iterations={train_cfg.max_iterations} seed={train_cfg.seed}")
-    resume_path = None
-    if train_cfg.resume:  # resolve before the new run dir exists, so "newest run" means an earlier one
-        resume_path = find_checkpoint(args.logs_root, train_cfg.experiment_name, train_cfg.load_run, train_cfg.checkpoint)
-    env = spec.env_class(env_cfg, device=device, headless=args.headless)
-    log_dir = new_run_dir(args.logs_root, train_cfg.experiment_name, train_cfg.run_name)
-    runner = OnPolicyRunner(env, train_cfg.to_rsl_rl(), str(log_dir), device=device)
-    if resume_path is not None:
-        print(f"[train] resuming from {resume_path}")
-        runner.load(str(resume_path))
+    @property
+    def exit_code(self) -> int:
+        return {"SIGINT": EXIT_SIGINT, "SIGTERM": EXIT_SIGTERM}.get(self.stopped_by, 0)
+
+
+def main(argv=None) -> TrainResult:
+    args = make_parser("Train a legged_badminton task with rsl-rl.", "train", prog="train.py").parse_args(argv)
+    configure_warp_output(args.verbose)
+    if (args.load_run is not None or args.checkpoint is not None) and not args.resume:
+        raise ConfigError("--load_run/--checkpoint choose the checkpoint to resume from, but --resume is not set "
+                          "(add --resume, or drop them to start a new run)")
+    world = distributed.world_from_env(args.distributed)
+    say = note if world.is_main else (lambda message: None)
+    for line in cli_notes(args):
+        say(f"[train] {line}")
+    spec, env_cfg, train_cfg, device = build_cfgs(args, world.rank, distributed.rank_device(args.device, world))
+    if world.is_main:  # before anything is computed: the run directory must be creatable
+        check_output_dir(Path(args.logs_root) / train_cfg.experiment_name, "--logs_root", create_ok=True)
+    distributed.init_process_group(world, device)
     try:
-        runner.learn(num_learning_iterations=train_cfg.max_iterations, init_at_random_ep_len=True)
-    except KeyboardInterrupt:  # Ctrl-C or `timeout --signal=INT`: keep the iterations done since the last save
-        path = log_dir / f"model_{runner.current_learning_iteration}.pt"
-        runner.save(str(path))
-        print(f"[train] interrupted: saved {path}")
-    print(f"[train] logs and checkpoints in {log_dir}")
-    return log_dir
+        return _train(args, argv, world, say, spec, env_cfg, train_cfg, device)
+    finally:
+        distributed.shutdown(world)
+
+
+def _train(args, argv, world, say, spec, env_cfg, train_cfg, device) -> TrainResult:
+    resume = None
+    if train_cfg.resume:  # chosen and checked before the env exists and before the new run dir does
+        resume = choose_checkpoint(args.logs_root, spec.name, train_cfg, lambda m: say(f"[train] {m}"), world,
+                                   flag="--resume")
+    seed_everything(train_cfg.seed)
+    say(f"[train] task={spec.name} device={device} num_envs={env_cfg.num_envs} iterations={train_cfg.max_iterations} "
+        f"seed={train_cfg.seed}" + (f" ranks={world.size} (seed + rank per rank)" if world.is_distributed else ""))
+    env = build_env(spec, env_cfg, device, "[train]", enabled=world.is_main)
+    runner = build_runner(env, spec.name, train_cfg, device, note=say)
+    if resume is not None:
+        path, ckpt = resume
+        runner.load_checkpoint(path, ckpt)
+        say(f"[train] resuming from {path} (iteration {ckpt['iter']}): continuing at iteration {runner.next_iteration}")
+    log_dir = None
+    if world.is_main:
+        log_dir = new_run_dir(args.logs_root, train_cfg.experiment_name, train_cfg.run_name)
+    try:
+        if log_dir is not None:
+            info = manifest(spec.name, device, train_cfg.seed, world.size, argv,
+                            str(resume[0]) if resume else None, resume[1]["iter"] if resume else None)
+            write_run_params(log_dir, env_cfg, train_cfg, runner.cfg, info)
+            runner.set_log_dir(log_dir)
+            runner.add_git_repo_to_log(str(REPO_ROOT))
+        with GracefulStop() as stop:
+            try:
+                done = runner.learn(train_cfg.max_iterations, init_at_random_ep_len=True, stop=stop)
+            except KeyboardInterrupt:
+                last = runner.saved[-1] if runner.saved else (resume[0] if resume else None)
+                raise Stopped(EXIT_SIGINT, f"[train] stopped at once (second signal): the iteration under way is "
+                                           f"lost; last checkpoint: {last or 'none'}") from None
+    except BaseException:
+        if log_dir is not None and discard_if_unused(log_dir):
+            say(f"[train] removed {log_dir}: the run failed before its first iteration")
+        raise
+    result = TrainResult(log_dir, runner, done, stop.name)
+    if stop.requested:
+        saved = runner.saved[-1] if runner.saved else None
+        say(f"[train] stopped by {stop.name} after iteration {runner.current_learning_iteration}: saved {saved}; "
+            f"continue with --resume --load_run {log_dir.name if log_dir else '<run>'}")
+    say(f"[train] logs and checkpoints in {log_dir}")
+    return result
+
+
+def cli(argv=None) -> int:
+    return run_cli(main, argv)
 
 
 if __name__ == "__main__":
-    sys.exit(run_cli(main))
+    sys.exit(cli())

@@ -1,5 +1,6 @@
-"""End to end on the CPU: 2 training iterations, then play (export JIT + ONNX, rerun recording)."""
+"""End to end on the CPU: 2 training iterations, then play (export JIT + ONNX, rerun recording), evaluate, resume."""
 
+import json
 import shutil
 import subprocess
 import sys
@@ -17,9 +18,9 @@ def trained(tmp_path_factory):
     from legged_badminton.train import main as train_main
 
     logs = tmp_path_factory.mktemp("logs")
-    log_dir = train_main(["--task", "anymal_reach", "--device", "cpu", "--num_envs", "4", "--max_iterations", "2",
-                          "--headless", "--logs_root", str(logs), "--run_name", "smoke"])
-    return logs, Path(log_dir)
+    result = train_main(["--task", "anymal_reach", "--device", "cpu", "--num_envs", "4", "--max_iterations", "2",
+                         "--logs_root", str(logs), "--run_name", "smoke"])
+    return logs, result.log_dir
 
 
 def test_training_writes_checkpoints_and_tensorboard(trained):
@@ -27,20 +28,44 @@ def test_training_writes_checkpoints_and_tensorboard(trained):
     assert run.parent == logs / "anymal_reach" and run.name.endswith("_smoke")
     assert (run / "model_1.pt").exists()
     assert list(run.glob("events.out.tfevents.*"))
-    ckpt = torch.load(run / "model_1.pt", weights_only=False)
+    ckpt = torch.load(run / "model_1.pt", weights_only=True)
     assert ckpt["iter"] == 1 and "actor_state_dict" in ckpt
+    assert ckpt["infos"]["task"] == "anymal_reach" and ckpt["infos"]["algorithm"] == "legged_badminton.rl.ppo:PPO"
 
 
-def test_resume_continues_from_newest_run(trained):
+def test_run_directory_explains_itself(trained):
+    """Resolved configs (term functions by name), the manifest and the project's git state beside the checkpoints."""
+    import yaml
+
+    _, run = trained
+    env = yaml.safe_load((run / "params" / "env.yaml").read_text())
+    assert env["num_envs"] == 4 and env["rewards"]["torques"]["func"] == "legged_badminton.envs.base.mdp:torques_l2"
+    train = yaml.safe_load((run / "params" / "train.yaml").read_text())
+    assert train["max_iterations"] == 2 and train["algorithm"]["class_name"] == "legged_badminton.rl.ppo:PPO"
+    assert yaml.safe_load((run / "params" / "rsl_rl.yaml").read_text())["check_for_nan"] is False
+    info = yaml.safe_load((run / "run.yaml").read_text())
+    assert info["task"] == "anymal_reach" and info["seed"] == 1 and info["versions"]["rsl_rl"] == "5.5.1"
+    diffs = list((run / "git").glob("*.diff"))
+    assert len(diffs) == 1 and diffs[0].read_text().startswith("--- git commit ---")
+    assert info["git"]["commit"] in diffs[0].read_text()
+
+
+def test_resume_continues_at_the_next_iteration(trained):
     from legged_badminton.train import main as train_main
 
     logs, run = trained
+    before = torch.load(run / "model_1.pt", weights_only=True)
     new = train_main(["--task", "anymal_reach", "--device", "cpu", "--num_envs", "4", "--max_iterations", "1",
-                      "--headless", "--logs_root", str(logs), "--resume"])
-    # a fresh 1-iteration run would write model_0.pt; resuming continues rsl-rl's iteration counter instead
-    assert not (Path(new) / "model_0.pt").exists()
-    ckpt = torch.load(Path(new) / "model_1.pt", weights_only=False)
-    assert ckpt["iter"] == 1
+                      "--logs_root", str(logs), "--resume", "--load_run", run.name])
+    # model_1.pt holds iteration 1: the resumed run's first iteration is 2 (rsl-rl's own runner repeats 1)
+    assert sorted(p.name for p in new.log_dir.glob("model_*.pt")) == ["model_2.pt"]
+    after = torch.load(new.log_dir / "model_2.pt", weights_only=True)
+    assert after["iter"] == 2
+    assert after["infos"]["env_steps"] == before["infos"]["env_steps"] + 4 * 24
+    assert [g["lr"] for g in new.runner.alg.optimizer.param_groups] == [new.runner.alg.learning_rate]
+    step = {float(s["step"]) for s in after["optimizer_state_dict"]["state"].values()}
+    assert step == {3 * 5 * 4.0}  # Adam continued: 3 updates of 5 epochs x 4 mini-batches
+    assert yaml_load(new.log_dir / "run.yaml")["resumed_from"] == str(run / "model_1.pt")
 
 
 def test_play_exports_and_records(trained):
@@ -48,9 +73,12 @@ def test_play_exports_and_records(trained):
 
     logs, run = trained
     out = play_main(["--task", "anymal_reach", "--device", "cpu", "--num_envs", "2", "--steps", "5",
-                     "--logs_root", str(logs), "--load_run", run.name, "--headless"])
+                     "--logs_root", str(logs), "--load_run", run.name, "--checkpoint", "1"])
     onnx_path = out["export_dir"] / "policy.onnx"
     onnx.checker.check_model(onnx.load(str(onnx_path)))
+    # one self-contained file each, nothing half-written beside them
+    assert sorted(p.name for p in out["export_dir"].iterdir()) == ["policy.onnx", "policy.pt"]
+    assert not list(run.glob(".tmp-*"))
     jit = torch.jit.load(str(out["export_dir"] / "policy.pt"))
     assert jit(torch.zeros(1, 67)).shape == (1, 18)
     rrd = out["rrd"]
@@ -60,6 +88,27 @@ def test_play_exports_and_records(trained):
     assert res.returncode == 0, res.stderr
     dump = subprocess.run([rerun, "rrd", "print", str(rrd)], capture_output=True, text=True, timeout=120).stdout
     assert "env_0/robot/bodies" in dump and "env_0/target" in dump
+
+
+def yaml_load(path):
+    import yaml
+
+    return yaml.safe_load(Path(path).read_text())
+
+
+def test_evaluate_prints_only_json_with_null_for_undefined_metrics(trained, tmp_path, capsys):
+    from legged_badminton.evaluate import cli as evaluate_cli
+
+    logs, run = trained
+    out = tmp_path / "metrics.json"
+    code = evaluate_cli(["--task", "anymal_reach", "--device", "cpu", "--num-envs", "2", "--steps", "3",
+                         "--logs-root", str(logs), "--load_run", run.name, "--checkpoint", "1", "--out", str(out)])
+    res = capsys.readouterr()
+    assert code == 0, res.err
+    metrics = json.loads(res.out)  # stdout is the JSON and nothing else (model printouts went to stderr)
+    assert metrics["steps"] == 3 and metrics["swings"] == 0 and metrics["success_rate"] is None
+    assert json.loads(out.read_text()) == metrics
+    assert "Actor Model" in res.err and " load on device " not in res.err + res.out  # Warp's module lines are quiet
 
 
 def test_cli_unknown_task_is_one_line_exit_2():
