@@ -18,6 +18,18 @@ INSTALL_REQUIRES = [
     "tensorboard",
     "onnx",
     "onnxscript",
+    "tqdm",  # progress bars of play / evaluate
+    "pyyaml",  # a run's params/*.yaml
+    "gitpython",  # a run's git state (rsl-rl's logger also needs it)
+]
+
+# Console commands beside `python legged_badminton/train.py` etc.; each target returns the exit code.
+CONSOLE_SCRIPTS = [
+    "lb-train = legged_badminton.train:cli",
+    "lb-play = legged_badminton.play:cli",
+    "lb-evaluate = legged_badminton.evaluate:cli",
+    "lb-perception = legged_badminton.perception.__main__:main",
+    "lb-sysid = legged_badminton.sysid.__main__:main",
 ]
 
 setup(
@@ -28,6 +40,7 @@ setup(
     python_requires=">=3.11",
     install_requires=INSTALL_REQUIRES,
     extras_require={"test": ["pytest", "pytest-timeout"]},
+    entry_points={"console_scripts": CONSOLE_SCRIPTS},
     include_package_data=True,
     # shipped perception data: default noise-model coefficients and the documented synthetic calibration set
     package_data={"legged_badminton.perception": ["data/*.json", "data/*.npz"]},
