@@ -9,7 +9,6 @@ Runs on the CPU (the counts do not depend on the device).
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from pathlib import Path
@@ -20,6 +19,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from legged_badminton.envs import get_task  # noqa: E402
+from legged_badminton.utils.cli import Parser, add_flag  # noqa: E402
 
 
 def rows_random(spec, legs_only, n, steps):
@@ -49,10 +49,10 @@ def rows_fallen(env, substeps=20):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--task", default="anymal_reach")
-    ap.add_argument("--num_envs", type=int, default=16)
-    ap.add_argument("--steps", type=int, default=300)
+    ap = Parser(description=__doc__.splitlines()[0])
+    add_flag(ap, "--task", default="anymal_reach")
+    add_flag(ap, "--num_envs", type=int, default=16)
+    add_flag(ap, "--steps", type=int, default=300)
     a = ap.parse_args()
     spec = get_task(a.task)
     print("| terrain contacts | case | rows per world, mean | max | njmax |\n|---|---|---:|---:|---:|")

@@ -13,7 +13,6 @@ targets that env.step would set), so all three carry a similar contact load.
 
 from __future__ import annotations
 
-import argparse
 import datetime
 import json
 import platform
@@ -25,6 +24,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch  # noqa: E402
 import warp as wp  # noqa: E402
+
+from legged_badminton.utils.cli import Parser, add_flag  # noqa: E402
 
 
 def _sync(device):
@@ -98,12 +99,12 @@ def bench_one(spec, num_envs: int, steps: int, device: str) -> dict:
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", default="anymal_reach")
-    p.add_argument("--num_envs", type=int, nargs="+", default=[1024, 4096, 8192])
-    p.add_argument("--steps", type=int, default=200)
-    p.add_argument("--device", default="cuda:0" if torch.cuda.is_available() else "cpu")
-    p.add_argument("--json", help="write results here")
+    p = Parser(description=__doc__)
+    add_flag(p, "--task", default="anymal_reach")
+    add_flag(p, "--num_envs", type=int, nargs="+", default=[1024, 4096, 8192])
+    add_flag(p, "--steps", type=int, default=200)
+    add_flag(p, "--device", default="cuda:0" if torch.cuda.is_available() else "cpu")
+    add_flag(p, "--json", help="write results here")
     args = p.parse_args()
     from legged_badminton.envs import get_task
 

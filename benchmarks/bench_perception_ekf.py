@@ -16,7 +16,6 @@ eager step are also counted with the profiler.
 
 from __future__ import annotations
 
-import argparse
 import platform
 import time
 
@@ -24,6 +23,7 @@ import torch
 
 from legged_badminton.perception import ShuttleEKF, TrajectoryPool, TrajectoryPoolConfig
 from legged_badminton.perception.opcount import count_ops
+from legged_badminton.utils.cli import Parser, add_flag
 
 
 def make_inputs(n, steps, device, dtype, dt):
@@ -50,13 +50,13 @@ def cuda_activities_per_step(fn) -> int:
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
-    ap.add_argument("--num-envs", type=int, default=4096)
-    ap.add_argument("--steps", type=int, default=1000)
-    ap.add_argument("--dt", type=float, default=0.01)
-    ap.add_argument("--no-graph", action="store_true")
-    ap.add_argument("--compile", action="store_true", help="torch.compile the filter step (fused kernels)")
+    ap = Parser()
+    add_flag(ap, "--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    add_flag(ap, "--num-envs", type=int, default=4096)
+    add_flag(ap, "--steps", type=int, default=1000)
+    add_flag(ap, "--dt", type=float, default=0.01)
+    add_flag(ap, "--no-graph", action="store_true")
+    add_flag(ap, "--compile", action="store_true", help="torch.compile the filter step (fused kernels)")
     args = ap.parse_args()
     dev, n, dt = torch.device(args.device), args.num_envs, args.dt
     dtype = torch.float32

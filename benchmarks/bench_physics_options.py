@@ -12,7 +12,6 @@ timer and prints the kernels that take the most GPU time.
 
 from __future__ import annotations
 
-import argparse
 import collections
 import datetime
 import json
@@ -26,6 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy as np  # noqa: E402
 from bench_env import _sync, timed_rate  # noqa: E402
 import torch  # noqa: E402
+from legged_badminton.utils.cli import Parser, add_flag  # noqa: E402
 import warp as wp  # noqa: E402
 
 FEET = [".._FOOT"]
@@ -137,14 +137,14 @@ def profile(spec, num_envs, steps, device, top=40) -> list[dict]:
 
 
 def main():
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", default="anymal_reach")
-    p.add_argument("--num_envs", type=int, default=4096)
-    p.add_argument("--steps", type=int, default=100)
-    p.add_argument("--variants", nargs="+", default=list(VARIANTS))
-    p.add_argument("--profile", action="store_true")
-    p.add_argument("--device", default="cuda:0" if torch.cuda.is_available() else "cpu")
-    p.add_argument("--json")
+    p = Parser(description=__doc__)
+    add_flag(p, "--task", default="anymal_reach")
+    add_flag(p, "--num_envs", type=int, default=4096)
+    add_flag(p, "--steps", type=int, default=100)
+    add_flag(p, "--variants", nargs="+", default=list(VARIANTS))
+    add_flag(p, "--profile", action="store_true")
+    add_flag(p, "--device", default="cuda:0" if torch.cuda.is_available() else "cpu")
+    add_flag(p, "--json")
     args = p.parse_args()
     for v in args.variants:
         if v not in VARIANTS:

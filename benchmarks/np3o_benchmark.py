@@ -18,7 +18,6 @@ full episode on every env. Writes ``<out>/np3o_benchmark.json`` and PNG curves `
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -34,6 +33,7 @@ from legged_badminton.algorithms.benchmark_task import (
     run_one,
 )
 from legged_badminton.errors import LeggedBadmintonError
+from legged_badminton.utils.cli import Parser, add_flag
 
 def rounded(obj, digits: int = 5):
     """Floats to ``digits`` significant digits so the JSON of curves stays small and readable."""
@@ -181,37 +181,37 @@ def plot(runs: list[dict], out_dir: str, prefix: str) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--iterations", type=int, default=600)
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--num-envs", type=int, default=256)
-    parser.add_argument("--penalty-weight", type=float, default=1.0)
-    parser.add_argument("--kappa", type=float, default=None, help="set the task's kappa_init = kappa_max (a fixed kappa with --kappa-schedule constant)")
-    parser.add_argument("--cost-type", default=None, choices=("hinge", "indicator"), help="override the task's cost")
-    parser.add_argument("--kappa-init", type=float, default=None, help="override the task's initial kappa")
-    parser.add_argument("--kappa-growth", type=float, default=None, help="exponential kappa schedule for N-P3O")
-    parser.add_argument("--budget", type=float, default=None, help="override the task's N-P3O budget d")
-    parser.add_argument("--kappa-schedule", default=None, choices=("constant", "exponential", "linear", "adaptive"),
+    parser = Parser(description=__doc__)
+    add_flag(parser, "--iterations", type=int, default=600)
+    add_flag(parser, "--seeds", type=int, nargs="+", default=[0, 1, 2])
+    add_flag(parser, "--num-envs", type=int, default=256)
+    add_flag(parser, "--penalty-weight", type=float, default=1.0)
+    add_flag(parser, "--kappa", type=float, default=None, help="set the task's kappa_init = kappa_max (a fixed kappa with --kappa-schedule constant)")
+    add_flag(parser, "--cost-type", default=None, choices=("hinge", "indicator"), help="override the task's cost")
+    add_flag(parser, "--kappa-init", type=float, default=None, help="override the task's initial kappa")
+    add_flag(parser, "--kappa-growth", type=float, default=None, help="exponential kappa schedule for N-P3O")
+    add_flag(parser, "--budget", type=float, default=None, help="override the task's N-P3O budget d")
+    add_flag(parser, "--kappa-schedule", default=None, choices=("constant", "exponential", "linear", "adaptive"),
                         help="override the N-P3O kappa schedule of the benchmark train cfg")
-    parser.add_argument("--kappa-lr", type=float, default=None, help="N-P3O kappa_lr (adaptive schedule)")
-    parser.add_argument("--kappa-min", type=float, default=None, help="N-P3O kappa_min (adaptive schedule)")
-    parser.add_argument("--np3o-option", action="append", default=[], metavar="KEY=VALUE",
+    add_flag(parser, "--kappa-lr", type=float, default=None, help="N-P3O kappa_lr (adaptive schedule)")
+    add_flag(parser, "--kappa-min", type=float, default=None, help="N-P3O kappa_min (adaptive schedule)")
+    add_flag(parser, "--np3o-option", action="append", default=[], metavar="KEY=VALUE",
                         help="any other N-P3O key of the train cfg's algorithm section, VALUE as JSON; repeatable "
                              "(e.g. --np3o-option violation_adv_mean=true --np3o-option cost_control_variate=false "
                              "for the paper's form of the cost surrogate)")
-    parser.add_argument("--reference-controller", action="store_true",
+    add_flag(parser, "--reference-controller", action="store_true",
                         help="only evaluate a hand-written speed-capped controller (no training) and exit")
-    parser.add_argument("--reuse", default=None, metavar="JSON",
+    add_flag(parser, "--reuse", default=None, metavar="JSON",
                         help="take the runs of the methods not in --methods (same seeds) from an earlier benchmark "
                              "JSON with the same iterations, num_envs, penalty weight and device, instead of "
                              "training them again (PPO and PPO + soft do not depend on any N-P3O option)")
-    parser.add_argument("--jobs", type=int, default=1,
+    add_flag(parser, "--jobs", type=int, default=1,
                         help="runs in parallel (processes; each uses --threads torch threads)")
-    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
-    parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
-    parser.add_argument("--out", default="docs")
-    parser.add_argument("--prefix", default="n_p3o")
-    parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch default)")
+    add_flag(parser, "--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    add_flag(parser, "--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    add_flag(parser, "--out", default="docs")
+    add_flag(parser, "--prefix", default="n_p3o")
+    add_flag(parser, "--threads", type=int, default=0, help="torch CPU threads (0: torch default)")
     args = parser.parse_args(argv)
     if args.iterations < 1 or args.num_envs < 1 or args.jobs < 1:
         print("error: --iterations, --num-envs and --jobs must be >= 1", file=sys.stderr)

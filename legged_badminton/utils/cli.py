@@ -31,7 +31,7 @@ EXIT_SIGINT = 130  # 128 + SIGINT, the shell's convention for a run stopped by C
 EXIT_SIGTERM = 143  # 128 + SIGTERM
 
 
-class _HelpFormatter(argparse.HelpFormatter):
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
     """Shows each option under its first (canonical, snake_case) spelling only."""
 
     def _format_action_invocation(self, action):
