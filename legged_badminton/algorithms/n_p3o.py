@@ -204,17 +204,33 @@ class NP3O(PPO):
             advantage = delta + not_terminal * self.gamma * self.lam * advantage
             st.cost_returns[step].copy_(advantage + st.cost_values[step])
         raw = (st.cost_returns - st.cost_values).flatten(0, 1)
-        mean, std = raw.mean(0), raw.std(0).clamp_min(self.cost_adv_eps)
+        mean, std = self._rollout_moments(raw)
+        std = std.clamp_min(self.cost_adv_eps)
         st.cost_advantages.copy_(((st.cost_returns - st.cost_values) - mean) / std)
         self.cost_adv_mean = mean
         self.cost_adv_std = std
-        self.cost_return_mean = st.cost_returns.flatten(0, 1).mean(0)
+        self.cost_return_mean = self._rollout_moments(st.cost_returns.flatten(0, 1), std=False)[0]
         # The surrogate's value at the rollout policy (r = 1) is the normalized violation of that policy: the centered
         # advantages average to 0 there, as true advantages do on-policy. Adding mu back (the paper's formula,
         # violation_adv_mean=True) adds the cost critic's bias and noise (mu != 0 only through those) with weight 1
         # next to the (1 - gamma)-weighted violation, and lets it decide the relu gate.
         excess = (1.0 - self.gamma) * self.cost_return_mean - self.budgets
         self.cost_violation = (excess + mean if self.violation_adv_mean else excess) / std
+
+    def _rollout_moments(self, x: torch.Tensor, std: bool = True) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Mean and (unbiased) std per constraint of ``x`` (B, K), over every rank's rollout when multi-GPU: the
+        normalization and the violation term (J_C against the budget) are then the same on all ranks, as kappa is."""
+        if not self.is_multi_gpu:
+            return x.mean(0), (x.std(0) if std else None)
+        total = torch.cat((x.sum(0), torch.tensor([x.shape[0]], dtype=x.dtype, device=x.device)))
+        torch.distributed.all_reduce(total, op=torch.distributed.ReduceOp.SUM)
+        count = total[-1]
+        mean = total[:-1] / count
+        if not std:
+            return mean, None
+        sq = ((x - mean) ** 2).sum(0)  # two passes: no cancellation of a large mean
+        torch.distributed.all_reduce(sq, op=torch.distributed.ReduceOp.SUM)
+        return mean, (sq / (count - 1).clamp_min(1.0)).sqrt()
 
     # ------------------------------------------------------------------------------------------------------------
     # Update
