@@ -45,6 +45,8 @@ def main(argv=None) -> TrainResult:
     say = note if world.is_main else (lambda message: None)
     for line in cli_notes(args):
         say(f"[train] {line}")
+    if world.is_distributed and not args.distributed:
+        say(f"[train] torchrun detected (WORLD_SIZE={world.size}): training distributed, as with --distributed")
     spec, env_cfg, train_cfg, device = build_cfgs(args, world.rank, distributed.rank_device(args.device, world))
     if world.is_main:  # before anything is computed: the run directory must be creatable
         check_output_dir(Path(args.logs_root) / train_cfg.experiment_name, "--logs_root", create_ok=True)

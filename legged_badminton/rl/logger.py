@@ -65,4 +65,6 @@ class RunLogger(Logger):
         super().log(*args, **kwargs)
 
     def _store_code_state(self) -> list[str]:
+        # repositories added later (add_git_repo_to_log) are filtered too: rsl-rl makes git/ before looking at them
+        self.git_status_repos = [p for p in self.git_status_repos if _own_checkout(p)]
         return super()._store_code_state() if self.git_status_repos else []
