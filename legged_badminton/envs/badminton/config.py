@@ -105,4 +105,4 @@ def badminton_train_cfg(experiment_name: str, constrained: bool = True) -> Train
     else:
         alg = AlgorithmCfg()
     return TrainCfg(experiment_name=experiment_name, max_iterations=7500, algorithm=alg,
-                    critic_obs_groups=("critic",))
+                    obs_groups={"actor": ["policy"], "critic": ["critic"]})
