@@ -6,7 +6,7 @@ import newton
 from legged_badminton.assets import robot_path
 from legged_badminton.envs.base.config import RobotCfg
 from legged_badminton.errors import ConfigError
-from legged_badminton.robots import anymal_d_dynaarm
+from legged_badminton.robots import anymal_d_dynaarm, g1
 from legged_badminton.robots.validation import BodyShapeTables, check_contact_bodies_have_primitives
 
 # base: a box; arm: only a visual geom and a site; blob: an ellipsoid (collides, but the probes have no points for
@@ -60,7 +60,7 @@ def _cfg(term, pen):
 
 
 def test_project_robots_pass():
-    for mod in (anymal_d_dynaarm,):
+    for mod in (g1, anymal_d_dynaarm):
         cfg = mod.robot_cfg()
         check_contact_bodies_have_primitives(_builder(robot_path(cfg.asset)), cfg)
 
