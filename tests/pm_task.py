@@ -109,32 +109,19 @@ def algorithm_state(alg) -> dict:
 
 
 def _main_and_dump(argv):
-    """train.py's main, once per ``--then``-separated argument list (``A ... --then B ...``: train, then resume in
-    the same processes). With PM_DUMP=<dir> each rank saves its final algorithm state and env seed after run i to
-    <dir>/rank<R>_<i>.pt (i counts from PM_RUN_INDEX, default 0)."""
+    """train.py's main; with PM_DUMP=<dir> each rank also saves its final algorithm state, env seed and position,
+    run directory and next iteration to <dir>/rank<R>.pt."""
     import torch
 
     from legged_badminton.train import main
 
-    runs, current = [], []
-    for arg in argv:
-        if arg == "--then":
-            runs.append(current)
-            current = []
-        else:
-            current.append(arg)
-    runs.append(current)
+    result = main(argv)
     out = os.environ.get("PM_DUMP")
-    first = int(os.environ.get("PM_RUN_INDEX", "0"))
-    for i, run_argv in enumerate(runs, start=first):
-        result = main(run_argv)
-        if out:
-            env = result.runner.env
-            torch.save({"state": algorithm_state(result.runner.alg), "log_dir": result.log_dir,
-                        "seed": env.cfg.seed, "pos": env.pos.clone(), "next_iteration": result.runner.next_iteration},
-                       Path(out) / f"rank{os.environ.get('RANK', '0')}_{i}.pt")
-        if result.exit_code:
-            return result
+    if out:
+        env = result.runner.env
+        torch.save({"state": algorithm_state(result.runner.alg), "log_dir": result.log_dir, "seed": env.cfg.seed,
+                    "pos": env.pos.clone(), "next_iteration": result.runner.next_iteration},
+                   Path(out) / f"rank{os.environ.get('RANK', '0')}.pt")
     return result
 
 

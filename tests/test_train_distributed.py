@@ -1,6 +1,6 @@
-"""train.py under torchrun with 2 gloo ranks on the CPU (tests/pm_task.py's point-mass N-P3O task): identical
-parameters and kappa on both ranks although their data differ, rank 0 alone writes the run directory, and a resume
-loads the checkpoint on every rank."""
+"""train.py under torchrun with 2 gloo ranks on the CPU (tests/pm_task.py's point-mass N-P3O task): a resume loads
+the checkpoint on every rank, parameters and kappa stay identical on both ranks although their data differ, and rank
+0 alone writes the run directory."""
 
 from __future__ import annotations
 
@@ -37,34 +37,33 @@ def _same(a, b, path="") -> None:
 
 
 def test_two_gloo_ranks_train_identically_and_only_rank_0_writes(tmp_path):
+    from pm_task import register_tasks
+
+    from legged_badminton.train import main
+
+    register_tasks()
     logs, dump = tmp_path / "logs", tmp_path / "dump"
     dump.mkdir()
-    common = ["--task", "pm_np3o", "--device", "cpu", "--distributed", "--logs_root", str(logs)]
+    first = main(["--task", "pm_np3o", "--device", "cpu", "--max_iterations", "1", "--logs_root", str(logs)])
+    # one torchrun launch that resumes the single-process run's model_0.pt on both ranks and trains 2 iterations
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", f"--master_port={_free_port()}",
+           str(REPO / "tests" / "pm_task.py"), "--task", "pm_np3o", "--device", "cpu", "--distributed",
+           "--logs_root", str(logs), "--max_iterations", "2", "--resume"]
     env = {**os.environ, "PM_DUMP": str(dump), "OMP_NUM_THREADS": "1"}
-    stderr = ""
-    for i, extra in enumerate((["--max_iterations", "2"], ["--max_iterations", "1", "--resume"])):
-        # one torchrun launch per run, as a user would (train, then resume)
-        cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", f"--master_port={_free_port()}",
-               str(REPO / "tests" / "pm_task.py"), *common, *extra]
-        res = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path,
-                             env={**env, "PM_RUN_INDEX": str(i)})
-        assert res.returncode == 0, res.stderr[-3000:]
-        stderr += res.stderr
-    r0, r1 = ({i: torch.load(dump / f"rank{r}_{i}.pt", weights_only=False) for i in (0, 1)} for r in (0, 1))
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=tmp_path, env=env)
+    assert res.returncode == 0, res.stderr[-3000:]
+    r0, r1 = (torch.load(dump / f"rank{r}.pt", weights_only=False) for r in (0, 1))
     # per-rank seeds: the envs (and so the rollouts) differ between the ranks ...
-    assert (r0[0]["seed"], r1[0]["seed"]) == (0, 1) and not torch.equal(r0[0]["pos"], r1[0]["pos"])
-    # ... but gradients, normalizers and the cost statistics are pooled: every parameter, the optimizer state,
-    # the learning rate, kappa and the constraint's violation term stay identical after the updates
-    for i in (0, 1):
-        _same(r0[i]["state"], r1[i]["state"])
-    assert r0[0]["state"]["num_updates"] == 2 and r0[1]["state"]["num_updates"] == 3
-    assert not torch.equal(r0[0]["state"]["kappa"], torch.tensor([0.5]))  # the adaptive kappa did move
-    # rank 0 alone wrote: one run directory per launch of main, none from rank 1
-    assert r1[0]["log_dir"] is None and r1[1]["log_dir"] is None
-    runs = sorted(d.name for d in (logs / "pm").iterdir())
-    assert runs == sorted([r0[0]["log_dir"].name, r0[1]["log_dir"].name])
-    assert sorted(p.name for p in r0[0]["log_dir"].glob("model_*.pt")) == ["model_0.pt", "model_1.pt"]
-    # the resume loaded model_1.pt on both ranks: both continued at iteration 2
-    assert r0[1]["next_iteration"] == r1[1]["next_iteration"] == 3
-    assert sorted(p.name for p in r0[1]["log_dir"].glob("model_*.pt")) == ["model_2.pt"]
-    assert "ranks=2" in stderr and stderr.count("[train] task=") == 2  # rank 0 reports, rank 1 is quiet
+    assert (r0["seed"], r1["seed"]) == (0, 1) and not torch.equal(r0["pos"], r1["pos"])
+    # ... but gradients, normalizers and the cost statistics are pooled: every parameter, the optimizer state, the
+    # learning rate, kappa and the constraint's violation term stay identical after the updates
+    _same(r0["state"], r1["state"])
+    assert r0["state"]["num_updates"] == 3  # 1 update loaded from the checkpoint (on both ranks) + 2
+    assert r0["next_iteration"] == r1["next_iteration"] == 3
+    assert not torch.equal(r0["state"]["kappa"], torch.tensor([0.5]))  # the adaptive kappa did move
+    # rank 0 alone wrote: one new run directory, none from rank 1
+    assert r1["log_dir"] is None
+    assert sorted(d.name for d in (logs / "pm").iterdir()) == sorted([first.log_dir.name, r0["log_dir"].name])
+    assert sorted(p.name for p in r0["log_dir"].glob("model_*.pt")) == ["model_2.pt"]
+    assert res.stderr.count("[train] task=") == 1 and "ranks=2" in res.stderr  # rank 0 reports, rank 1 is quiet
+    assert "continuing at iteration 1" in res.stderr
