@@ -175,4 +175,5 @@ def select_checkpoint(run: Path, checkpoint: int | None, spec: CheckpointSpec | 
         if errors:
             note(f"falling back to {ckpts[n].name}")
         return ckpts[n], ckpt
-    raise CheckpointError(f"no usable checkpoint in {run} ({len(errors)} tried; newest: {errors[0]})")
+    raise CheckpointError(f"no usable checkpoint in {run} ({len(errors)} tried; newest: {errors[0]}); "
+                          f"choose another run with --load_run")
