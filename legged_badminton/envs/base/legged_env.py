@@ -34,7 +34,6 @@ from legged_badminton.utils.math import quat_from_yaw, quat_mul, quat_rotate, qu
 from legged_badminton.utils.random import Uniforms
 from legged_badminton.utils.stats import StatBatch, StepStats
 
-wp.config.quiet = True
 
 
 def make_terrain_heights(cfg, size: float, rng: np.random.Generator) -> np.ndarray:
