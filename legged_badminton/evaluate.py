@@ -21,29 +21,63 @@ import torch
 
 @torch.inference_mode()
 def evaluate_policy(env, policy, num_steps: int, on_step=None) -> dict:
-    errors, terminated, episodes = [], 0, 0
+    """Roll the (deterministic) policy for ``num_steps`` control steps. Per swing (the swing command's records):
+    success at Level I (sweet spot within ``success_radius`` of the true target at T) and, where the task perceives,
+    Level II (that error plus the perception error at T, the paper's criterion); racket velocity and face errors;
+    falls; and the arm current's constraint (steps above its limit), where the task has one."""
+    rows: dict[str, list] = {}
+    terminated, episodes, over, steps_counted = 0, 0, 0, 0
     swing = env.command("swing") if "swing" in env.command_manager else None
+    limit = _current_limit(env)
     obs = env.get_observations()
     for i in range(num_steps):
         obs, _, dones, extras = env.step(policy(obs))
         if swing is not None:
-            errors.append(swing.swing_results()["position_error"].cpu())
+            for k, v in swing.swing_results().items():
+                rows.setdefault(k, []).append(v.cpu())
+        if limit is not None:
+            over += int((env.arm_current > limit).sum())
+            steps_counted += env.num_envs
         terminated += int((dones & ~extras["time_outs"]).sum())
         episodes += int(dones.sum())
         if on_step is not None:
             on_step(i, env)
-    e = torch.cat(errors) if errors else torch.zeros(0)
+    r = {k: torch.cat(v) for k, v in rows.items()} if rows else {}
+    e = r.get("position_error", torch.zeros(0))
     radius = swing.cfg.success_radius if swing is not None else 0.1
-    return {
+    out = {
         "swings": int(e.numel()),
-        "success_rate": float((e < radius).float().mean()) if e.numel() else float("nan"),
-        "reach_error_mean": float(e.mean()) if e.numel() else float("nan"),
+        "success_rate": _mean(e < radius),
+        "reach_error_mean": _mean(e),
         "reach_error_median": float(e.median()) if e.numel() else float("nan"),
-        "episodes_ended": episodes,
-        "falls": terminated,
-        "steps": num_steps,
-        "num_envs": env.num_envs,
     }
+    if e.numel():
+        pe = r["perception_error"]
+        if swing.source is not None and swing.source.estimate() is not None:
+            out["success_rate_level2"] = _mean(e + pe < radius)
+            out["perception_error_median"] = float(pe[torch.isfinite(pe)].median()) if torch.isfinite(pe).any() \
+                else float("nan")
+            out["perception_estimate_rate"] = _mean(torch.isfinite(pe))
+        out["velocity_error_mean"] = _mean(r["velocity_error"])
+        out["normal_angle_deg_mean"] = _mean(torch.rad2deg(r["normal_angle"]))
+        out["commanded_speed_mean"] = _mean(r["target_vel"].norm(dim=-1))
+        out["racket_speed_mean"] = _mean(r["ee_vel"].norm(dim=-1))
+    if limit is not None:
+        out["arm_current_over_limit_rate"] = over / max(steps_counted, 1)
+    out.update({"episodes_ended": episodes, "falls": terminated,
+                "fall_rate": terminated / episodes if episodes else float("nan"),
+                "steps": num_steps, "num_envs": env.num_envs})
+    return out
+
+
+def _mean(x: torch.Tensor) -> float:
+    return float(x.float().mean()) if x.numel() else float("nan")
+
+
+def _current_limit(env) -> float | None:
+    """The arm current's limit of the task's constraint (A), if it has one."""
+    term = (env.cfg.constraints or {}).get("arm_current")
+    return None if term is None else float(term.limit)
 
 
 def json_safe(metrics: dict) -> dict:

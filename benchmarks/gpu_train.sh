@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# One GPU training call of a task within a wall-clock budget, then the project's evaluation.
+#   bash benchmarks/gpu_train.sh TASK OUT_DIR BUDGET_S [RESUME_LOGS_ROOT] [EVAL_STEPS]
+# Leaves in OUT_DIR: the newest checkpoint, the TensorBoard events file, train.log (MuJoCo-Warp's per-step overflow
+# warnings filtered), eval.json. With RESUME_LOGS_ROOT (a logs root holding <task>/<run>/model_N.pt) it resumes.
+set -u
+TASK=$1; OUT=$2; BUDGET=$3; RESUME_ROOT=${4:-}; EVAL_STEPS=${5:-1600}
+LOGS=/tmp/lb_logs
+mkdir -p "$LOGS" "$OUT"
+if [ -n "$RESUME_ROOT" ]; then cp -r "$RESUME_ROOT"/. "$LOGS"/; RES="--resume"; else RES=""; fi
+START=$(date +%s)
+PYTHONUNBUFFERED=1 timeout --signal=INT "$BUDGET" python legged_badminton/train.py --task "$TASK" \
+  --seed 1 --max_iterations 100000 --logs_root "$LOGS" $RES 2>&1 \
+  | grep --line-buffered -v "iterations limit reached\|To disable the print warning" > "$OUT/train.log"
+echo "train exit ${PIPESTATUS[0]} after $(( $(date +%s) - START )) s" | tee -a "$OUT/train.log"
+RUN=$(ls -td "$LOGS"/"$TASK"/*/ | head -1)
+CKPT=$(ls "$RUN"/model_*.pt | sed 's/.*model_\([0-9]*\)\.pt/\1 &/' | sort -n | tail -1 | cut -d' ' -f2)
+cp "$CKPT" "$OUT/"; cp "$RUN"/events.out.tfevents.* "$OUT/"
+PYTHONUNBUFFERED=1 python -m legged_badminton.evaluate --task "$TASK" --logs_root "$LOGS" --num_envs 4096 \
+  --steps "$EVAL_STEPS" --seed 7 --out "$OUT/eval.json" 2> "$OUT/eval.log" | tail -30
+grep -E "Learning iteration|Swing/success_rate|Swing/position_error|Steps per second|Iteration time" "$OUT/train.log" | tail -10
