@@ -18,4 +18,8 @@ CKPT=$(ls "$RUN"/model_*.pt | sed 's/.*model_\([0-9]*\)\.pt/\1 &/' | sort -n | t
 cp "$CKPT" "$OUT/"; cp "$RUN"/events.out.tfevents.* "$OUT/"
 PYTHONUNBUFFERED=1 python -m legged_badminton.evaluate --task "$TASK" --logs_root "$LOGS" --num_envs 4096 \
   --steps "$EVAL_STEPS" --seed 7 --out "$OUT/eval.json" 2> "$OUT/eval.log" | tail -30
+if [ "$TASK" != anymal_reach ]; then  # tasks with shuttles: Level I with the ground-truth command too
+  PYTHONUNBUFFERED=1 python -m legged_badminton.evaluate --task "$TASK" --logs_root "$LOGS" --num_envs 4096 \
+    --steps "$EVAL_STEPS" --seed 7 --ground_truth_command --out "$OUT/eval_level1.json" 2>> "$OUT/eval.log" | tail -30
+fi
 grep -E "Learning iteration|Swing/success_rate|Swing/position_error|Steps per second|Iteration time" "$OUT/train.log" | tail -10

@@ -80,6 +80,20 @@ def _current_limit(env) -> float | None:
     return None if term is None else float(term.limit)
 
 
+def set_ground_truth_command(env_cfg) -> None:
+    """Level I: every shuttle command of the task gives the true interception (``perception="ground_truth"``)."""
+    import dataclasses
+
+    from legged_badminton.envs.badminton.shuttle_command import ShuttleCommandCfg
+    from legged_badminton.errors import ConfigError
+
+    names = [k for k, c in env_cfg.commands.items() if isinstance(c, ShuttleCommandCfg)]
+    if not names:
+        raise ConfigError("--ground_truth_command: this task has no shuttle command (its command is already the truth)")
+    for k in names:
+        env_cfg.commands[k] = dataclasses.replace(env_cfg.commands[k], perception="ground_truth")
+
+
 def json_safe(metrics: dict) -> dict:
     """Non-finite floats become None (JSON null): ``NaN`` is not JSON and breaks strict parsers."""
     return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in metrics.items()}
@@ -95,6 +109,9 @@ def main(argv=None):
                     prog="python -m legged_badminton.evaluate")
     add_flag(p, "--steps", type=int_in(1), default=1000, help="control steps to evaluate")
     add_flag(p, "--out", help="also write the metrics as JSON to this file")
+    add_flag(p, "--ground_truth_command", action="store_true",
+             help="the policy is told the true interception from the launch on (the paper's Level I) instead of "
+                  "what its perception estimates")
     args = p.parse_args(argv)
     configure_warp_output(args.verbose)
     for line in cli_notes(args):
@@ -106,6 +123,8 @@ def main(argv=None):
         ckpt_path, ckpt = choose_checkpoint(args.logs_root, spec.name, train_cfg, lambda m: note(f"[evaluate] {m}"))
         note(f"[evaluate] checkpoint {ckpt_path} (iteration {ckpt['iter']})")
         env_cfg.domain_rand.push_interval_s = None
+        if args.ground_truth_command:
+            set_ground_truth_command(env_cfg)
         env = build_env(spec, env_cfg, device, "[evaluate]")
         runner = build_runner(env, spec.name, train_cfg, device)
         runner.load_checkpoint(ckpt_path, ckpt)
@@ -114,6 +133,7 @@ def main(argv=None):
                                       on_step=lambda i, e: bar.update(1))
     metrics["checkpoint"] = str(ckpt_path)
     metrics["seed"] = env_cfg.seed
+    metrics["command"] = "ground_truth" if args.ground_truth_command else "perceived"
     metrics = json_safe(metrics)
     text = json.dumps(metrics, indent=2, allow_nan=False)
     if out is not None:
