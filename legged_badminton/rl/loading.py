@@ -37,7 +37,7 @@ def choose_checkpoint(logs_root: str | Path, task: str, train_cfg, note: Callabl
     path, ckpt, error = None, None, None
     if world.is_main:
         try:
-            run = resolve_run(logs_root, train_cfg.experiment_name, train_cfg.load_run, task)
+            run = resolve_run(logs_root, train_cfg.experiment_name, train_cfg.load_run, task, note=note)
             path, ckpt = select_checkpoint(run, train_cfg.checkpoint, spec, note=note)
         except LeggedBadmintonError as e:
             error = f"{flag}: {e}" if flag else str(e)

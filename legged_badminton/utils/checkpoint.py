@@ -62,12 +62,27 @@ def newest_run(experiment_dir: Path) -> Path | None:
     return max(runs, key=lambda d: (_newest_checkpoint_time(d), d.name))
 
 
-def resolve_run(logs_root: str | Path, experiment: str, load_run: str | None, task: str) -> Path:
-    """The run directory: ``load_run`` by name, or (None / "-1" / "") the newest run with a checkpoint."""
+def committed_policy_dir(task: str) -> Path:
+    """Where the repository ships a trained policy of ``task`` (``resources/policies/<task>/``, README beside it)."""
+    from legged_badminton import RESOURCES_DIR
+
+    return RESOURCES_DIR / "policies" / task
+
+
+def resolve_run(logs_root: str | Path, experiment: str, load_run: str | None, task: str,
+                note=None) -> Path:
+    """The run directory: ``load_run`` by name, or (None / "-1" / "") the newest run with a checkpoint; with no run
+    at all, the policy committed under ``resources/policies/<task>/`` (a fresh clone plays, evaluates and resumes
+    training from it), with a note."""
     root = Path(logs_root) / experiment
     hint = TRAIN_HINT.format(task=task)
     if load_run in (None, "", "-1"):
         run = newest_run(root)
+        committed = committed_policy_dir(task)
+        if run is None and committed.is_dir() and list_checkpoints(committed):
+            if note is not None:
+                note(f"no run of experiment '{experiment}' under {root}: using the committed policy in {committed}")
+            return committed
         if run is None:
             where = "no runs" if not root.is_dir() else "no run with a checkpoint"
             raise ConfigError(f"{where} of experiment '{experiment}' under {root}: train one first ({hint})")
