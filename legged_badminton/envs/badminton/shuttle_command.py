@@ -215,3 +215,38 @@ class ShuttleCommand(CommandTerm):
 
     def debug_vis(self, vis, env_ids: list[int]) -> None:
         vis.shuttle_command(self, env_ids)
+
+    # ---------------------------------------------------------------------------------------------- evaluation API
+    # Fixed scenarios for legged_badminton.evaluation (the paper's protocol: one nominal flight, shifted over the
+    # court). Training never calls these; they overwrite the current shuttle after the term's own draw.
+    def add_trajectories(self, pool: TrajectoryPool) -> torch.Tensor:
+        """Append the trajectories of ``pool`` (generated with this pool's dt and duration) and return their pool
+        indices. The training draws keep using the original trajectories (``keep``)."""
+        mine = self.pool
+        if pool.pos.shape[1:] != mine.pos.shape[1:] or pool.dt != mine.dt:
+            raise ConfigError(f"commands.{self.name}.add_trajectories: expected trajectories of {mine.pos.shape[1]} "
+                              f"samples at dt {mine.dt}, got {pool.pos.shape[1]} at dt {pool.dt}")
+        from dataclasses import replace
+
+        first = len(mine)
+        self.pool = replace(mine, **{k: torch.cat([getattr(mine, k), getattr(pool, k).to(getattr(mine, k))])
+                                     for k in ("pos", "vel", "length", "L")})
+        return torch.arange(first, first + len(pool), device=self.device)
+
+    def place_current(self, mask: torch.Tensor, idx: torch.Tensor, height: torch.Tensor, swing_time: torch.Tensor,
+                      shift_xy: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The current shuttle of the envs in ``mask`` becomes pool trajectory ``idx`` (N,), moved horizontally by
+        ``shift_xy`` (N, 2) in the env's court frame and in time so that it descends through ``height`` (N, absolute)
+        at ``swing_time`` (N, commands' clock). Returns the interception point (world) and the shuttle velocity there.
+        Reads the host once (a height the trajectory never descends through is an error)."""
+        t_cross, found = self.pool.crossing_time(idx, height)
+        if not bool((found | ~mask).all()):
+            raise ConfigError(f"commands.{self.name}.place_current: trajectory never descends through the requested "
+                              f"height (up to {float(height[mask].max()):.2f} m)")
+        offset = torch.cat([self.env.env_origins[:, :2] + shift_xy, torch.zeros_like(height).unsqueeze(-1)], dim=-1)
+        track = ShuttleTrack(idx=idx, t_launch=swing_time - t_cross, offset=offset, t_swing=swing_time,
+                             intercept=offset, intercept_vel=offset)
+        p, v, _ = self.pool.lookup(track, swing_time)
+        track.intercept, track.intercept_vel = p, v
+        self.cur = self._select(mask, track, self.cur)
+        return p, v

@@ -336,6 +336,26 @@ class SwingCommand(CommandTerm):
     def debug_vis(self, vis, env_ids: list[int]) -> None:
         vis.swing_command(self, env_ids)
 
+    # ---------------------------------------------------------------------------------------------- evaluation API
+    def set_scenario(self, mask: torch.Tensor, step: torch.Tensor, height: torch.Tensor, params: torch.Tensor,
+                     trajectory: torch.Tensor, shift_xy: torch.Tensor) -> None:
+        """Evaluation override (legged_badminton.evaluation; training never calls it): the *current* target of the
+        envs in ``mask`` swings at ``step`` (N, long, commands' clock), ``height`` (N) above the nominal base height,
+        with rule parameters ``params`` (N, 4: speed [m/s], aim x, aim y [court frame], elevation [rad]); its shuttle
+        is the source's pool trajectory ``trajectory`` (N) shifted by ``shift_xy`` (N, 2) in the court frame
+        (``ShuttleCommand.place_current``). Call it after a reset, before the shuttle is launched; the next target is
+        left as drawn."""
+        if self.source is None:
+            raise ConfigError(f"commands.{self.name}.set_scenario: needs a shuttle source (it has box targets)")
+        swing_time = step.float() * self.env.dt
+        pos, v_in = self.source.place_current(mask, trajectory, self.base_height + height, swing_time, shift_xy)
+        vel, normal = swing_rule(pos, v_in, params, self.env.env_origins)
+        self.cur.assign(mask, {"active": torch.ones_like(mask), "step": step, "pos": pos, "v_in": v_in,
+                               "params": params, "vel": vel, "normal": normal})
+        self.standing = self.standing & ~mask
+        self.remaining = torch.where(mask, self.remaining.clamp_min(1.0), self.remaining)
+        self._refresh_observed()
+
 
 def racket_normal(env) -> torch.Tensor:
     """(N, 3) world-frame racket-face normal (the sweet-spot site's z axis: generate.py's racket frame)."""
