@@ -42,6 +42,11 @@ def evaluate_policy(env, policy, num_steps: int, on_step=None) -> dict:
 
 
 def main(argv=None):
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if any(a == "--suite" or a.startswith("--suite=") for a in argv):  # the paper suite has its own options
+        from legged_badminton.evaluation.cli import main as suite_main
+
+        return suite_main(argv)
     from legged_badminton.utils.cli import build_cfgs, find_checkpoint, make_parser
 
     p = make_parser("Evaluate a trained policy (deterministic actions).")

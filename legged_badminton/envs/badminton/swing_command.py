@@ -343,8 +343,8 @@ class SwingCommand(CommandTerm):
         envs in ``mask`` swings at ``step`` (N, long, commands' clock), ``height`` (N) above the nominal base height,
         with rule parameters ``params`` (N, 4: speed [m/s], aim x, aim y [court frame], elevation [rad]); its shuttle
         is the source's pool trajectory ``trajectory`` (N) shifted by ``shift_xy`` (N, 2) in the court frame
-        (``ShuttleCommand.place_current``). Call it after a reset, before the shuttle is launched; the next target is
-        left as drawn."""
+        (``ShuttleCommand.place_current``; a swing sooner than the flight time means a shuttle already in flight at
+        the call). Call it right after a reset; the next target is left as drawn."""
         if self.source is None:
             raise ConfigError(f"commands.{self.name}.set_scenario: needs a shuttle source (it has box targets)")
         swing_time = step.float() * self.env.dt
