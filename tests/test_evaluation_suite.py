@@ -88,7 +88,9 @@ def test_fig4_metrics(suite):
         assert 0.0 <= m["overall"]["no_estimate_rate"] <= 1.0
     for m in f["fig4c"]["policies"].values():
         assert m["excluded_zero_distance"] == 1  # the centre cell: zero target distance (paper)
-        assert m["phi_W_per_m"]["n"] + m["phi_W_per_m"]["n_missing"] == 2
+        phi = m["phi_per_target_distance_W_per_m"]
+        assert phi["n"] + phi["n_missing"] == 2 and phi["n"] <= 1
+        assert m["phi_per_racket_travel_W_per_m"]["n"] + m["phi_per_racket_travel_W_per_m"]["n_missing"] == 2
 
 
 def test_fig7_metrics(suite):
@@ -228,3 +230,47 @@ def test_tiny_plan_counts_match_the_protocol():
     assert sum(calls.values()) == 5 * 900 + 225 + 1500
     assert sum(plan.env_steps(k) for k in plan.runs) == (5 * 900 + 225) * 4096 + 1500 * 512
     assert np.isclose(plan.params[0], 11.5)
+
+
+# ------------------------------------------------------------------------------------------------ checkpoints
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory):
+    """One N-P3O iteration of anymal_badminton saved as logs/anymal_badminton/run1/model_0.pt."""
+    import dataclasses
+
+    from rsl_rl.runners import OnPolicyRunner
+
+    from legged_badminton.envs import get_task
+
+    root = tmp_path_factory.mktemp("logs")
+    spec = get_task("anymal_badminton")
+    cfg = spec.env_cfg()
+    cfg.num_envs = 2
+    sh = cfg.commands["shuttle"]
+    cfg.commands["shuttle"] = dataclasses.replace(sh, pool=dataclasses.replace(sh.pool, num_trajectories=64))
+    train = spec.train_cfg()
+    train.num_steps_per_env = 2
+    env = spec.env_class(cfg, device="cpu")
+    OnPolicyRunner(env, train.to_rsl_rl(), str(root / "anymal_badminton" / "run1"), device="cpu").learn(1)
+    return root
+
+
+def test_suite_loads_a_checkpoint_by_run_name(trained_run, tmp_path):
+    out = tmp_path / "out"
+    res = cli.main(TINY + ["--logs_root", str(trained_run), "--load_run", "run1", "--scenarios", "fig3c,fig7ab",
+                           "--out", str(out)])
+    main = res["policies"]["main"]
+    assert main["checkpoint"].endswith("anymal_badminton/run1/model_0.pt") and not main["untrained"]
+    assert "[UNTRAINED]" not in main["label"] and res["untrained"] == []
+    assert set(res["figures"]) == {"fig3c", "fig7ab"} and set(res["runs"]) == {"main/sweep/ground_truth"}
+    run_dir = str(trained_run / "anymal_badminton" / "run1")
+    assert res["figures"]["fig7ab"]["policies"][main["label"]]["runs"] == [run_dir]
+
+
+def test_a_checkpoint_of_another_task_is_one_line(trained_run, tmp_path, capsys):
+    run = trained_run / "anymal_badminton" / "run1" / "model_0.pt"
+    argv = TINY + ["--untrained", "--policies", f"critic_no_enhanced={run}", "--scenarios", "fig7c",
+                   "--out", str(tmp_path)]
+    assert run_cli(cli.main, argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert "critic_no_enhanced" in err and "does not fit task" in err and len(err.splitlines()) == 1

@@ -49,25 +49,31 @@ def fig4ab(runs: dict, cells: np.ndarray, regions: np.ndarray):
 
 
 def fig4c(runs: dict):
-    """phi = mean positive mechanical power over the approach (launch -> T) / target distance [W/m], per trial,
-    for each policy ({label: RunData}); targets at the robot's start (d < ZERO_DISTANCE) are left out, as in the
-    paper."""
-    out, samples = {}, {}
+    """phi = mean positive mechanical power over the approach (launch -> T) / d [W/m], per trial, for each policy
+    ({label: RunData}), with two readings of the paper's d: the *target distance* (its equation: the horizontal
+    distance from the robot's start to the target; targets at the start, d < ZERO_DISTANCE, are left out as the
+    paper does) and the *end-effector travel distance* (its caption: the sweet spot's path length over the same
+    window)."""
+    out, samples = {}, {"target": {}, "travel": {}}
     for label, run in runs.items():
         t = run.trials
         keep = ~t["fell"].astype(bool)
         d = t["start_distance"]
         power = np.where(keep[:, None], run.series["power"], np.nan)
-        phi = metrics.normalized_power(np.nan_to_num(power), np.isfinite(power), d, min_distance=ZERO_DISTANCE)
-        travel = t["racket_travel"]
-        per_travel = np.where(keep & (travel > 1e-6), t["power_mean"] / np.maximum(travel, 1e-6), np.nan)
-        out[label] = {"phi_W_per_m": {**metrics.mean_summary(phi), **metrics.quantile_summary(phi)},
-                      "energy_J_per_m": metrics.mean_summary(np.where(keep, t["energy"], np.nan)
-                                                             / np.where(d >= ZERO_DISTANCE, d, np.nan)),
-                      "power_per_racket_travel_W_per_m": metrics.mean_summary(per_travel),
+        window = np.isfinite(power)
+        phi = metrics.normalized_power(np.nan_to_num(power), window, d, min_distance=ZERO_DISTANCE)
+        phi_travel = metrics.normalized_power(np.nan_to_num(power), window, t["racket_travel"], min_distance=1e-3)
+        out[label] = {"phi_per_target_distance_W_per_m": {**metrics.mean_summary(phi), **metrics.quantile_summary(phi)},
+                      "phi_per_racket_travel_W_per_m": {**metrics.mean_summary(phi_travel),
+                                                        **metrics.quantile_summary(phi_travel)},
+                      "energy_per_target_distance_J_per_m": metrics.mean_summary(
+                          np.where(keep, t["energy"], np.nan) / np.where(d >= ZERO_DISTANCE, d, np.nan)),
                       "mean_power_W": metrics.mean_summary(np.where(keep, t["power_mean"], np.nan)),
+                      "racket_travel_m": metrics.mean_summary(np.where(keep, t["racket_travel"], np.nan)),
                       "excluded_zero_distance": int((d < ZERO_DISTANCE).sum())}
-        samples[label] = phi[np.isfinite(phi)]
-    return {"policies": out, "zero_distance_m": ZERO_DISTANCE}, lambda path: plots.distributions(
-        path, samples, xlabel="normalized mechanical power phi [W/m]", box=True,
-        title="Fig. 4C: mechanical power over the approach / target distance")
+        samples["target"][label] = phi[np.isfinite(phi)]
+        samples["travel"][label] = phi_travel[np.isfinite(phi_travel)]
+    return {"policies": out, "zero_distance_m": ZERO_DISTANCE}, lambda path: plots.box_panels(
+        path, {"phi = power / target distance [W/m] (the paper's equation)": samples["target"],
+               "power / racket travel distance [W/m] (the paper's caption)": samples["travel"]},
+        title="Fig. 4C: mechanical power over the approach (launch to T), normalized")

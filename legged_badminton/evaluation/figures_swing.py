@@ -151,5 +151,6 @@ def deflection(runs: dict):
                                       t["ee_normal"][keep])
         out[label] = {**metrics.mean_summary(e), **metrics.quantile_summary(e)}
         samples[label] = e
-    return {"runs": out, "incoming_mps": list(NOMINAL_INCOMING)}, lambda path: plots.distributions(path, samples, xlabel="deflection error [m/s]",
-                                                 title="Deflection error at T (nominal incoming (-4.5, 0, -4.5) m/s)")
+    return {"runs": out, "incoming_mps": list(NOMINAL_INCOMING)}, lambda path: plots.distributions(
+        path, samples, xlabel="deflection error [m/s]",
+        title="Deflection error at T (nominal incoming (-4.5, 0, -4.5) m/s)")

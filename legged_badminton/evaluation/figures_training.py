@@ -51,8 +51,9 @@ def fig7d(runs: dict, limit: float):
                       "trial_peak_A": {**metrics.mean_summary(peak), **metrics.quantile_summary(peak)},
                       "limit_A": limit}
         samples[label] = steps
-    return {"policies": out, "limit_A": limit}, lambda path: plots.distributions(path, samples, xlabel="arm current |I_total| [A]", box=True,
-                                                 limit=limit, title="Fig. 7D: arm current over the swings")
+    return {"policies": out, "limit_A": limit}, lambda path: plots.distributions(
+        path, samples, xlabel="arm current |I_total| [A]", box=True, limit=limit,
+        title="Fig. 7D: arm current over the swings")
 
 
 # ------------------------------------------------------------------------------------------------ Fig. 7E-F

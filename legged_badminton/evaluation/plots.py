@@ -161,6 +161,20 @@ def distributions(path, samples: dict, xlabel: str, title: str, box: bool = Fals
     save_figure(fig, path)
 
 
+def box_panels(path, panels: dict, title: str) -> None:
+    """One horizontal box plot per panel ({xlabel: {label: samples}}), whiskers at min and max."""
+    labels = list(next(iter(panels.values())))
+    fig, axes = _subplots(1, len(panels), figsize=(6.0 * len(panels), 0.9 + 0.7 * max(len(labels), 2)),
+                          squeeze=False)
+    for ax, (xlabel, samples) in zip(axes[0], panels.items()):
+        data = [np.asarray(samples[k]) for k in labels]
+        ax.boxplot([d if d.size else [np.nan] for d in data], vert=False, showfliers=False, whis=(0, 100))
+        ax.set_yticks(range(1, len(labels) + 1), labels, fontsize=7)
+        ax.set_xlabel(xlabel, fontsize=8)
+    _title(fig, title, labels)
+    save_figure(fig, path)
+
+
 def value_vs_return(path, curves: dict) -> None:
     fig, axes = _subplots(1, len(curves), figsize=(6.0 * len(curves), 3.8), squeeze=False)
     for ax, (label, trajs) in zip(axes[0], curves.items()):

@@ -8,6 +8,8 @@ Fig. 7A-B. With ``--untrained``, a name without a run gets a freshly initialised
 
 from __future__ import annotations
 
+import contextlib
+import io
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -134,7 +136,8 @@ def load_policy(spec: PolicySpec, env, device: str, seed: int):
 
     train_cfg = get_task(spec.task).train_cfg()
     torch.manual_seed(seed)
-    runner = OnPolicyRunner(env, train_cfg.to_rsl_rl(), None, device=device)
+    with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints every model; the suite builds several envs
+        runner = OnPolicyRunner(env, train_cfg.to_rsl_rl(), None, device=device)
     if spec.checkpoint is not None:
         try:
             runner.load(str(spec.checkpoint), map_location=device)

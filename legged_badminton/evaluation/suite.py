@@ -22,7 +22,7 @@ from legged_badminton.evaluation import figures_perception as fp
 from legged_badminton.evaluation import figures_swing as fs
 from legged_badminton.evaluation import figures_training as ft
 from legged_badminton.evaluation import training_curves
-from legged_badminton.evaluation.output import write_json
+from legged_badminton.evaluation.output import jsonable, write_json
 from legged_badminton.evaluation.policies import PolicySpec, load_policy
 from legged_badminton.evaluation.protocol import (SuiteProtocol, check_badminton, nominal_launch, nominal_swing_params,
                                                   trial_env_cfg, value_env_cfg)
@@ -233,7 +233,7 @@ def figures(plan: Plan, data: dict, extra: dict, out_dir) -> dict:
 
 
 def run_suite(plan: Plan, device: str, out_dir, argv=None, progress=True) -> dict:
-    """Everything: rollouts, figures, ``paper_suite.json``. Returns the JSON's content."""
+    """Everything: rollouts, figures, ``paper_suite.json``. Returns the JSON's content (plain types)."""
     from tqdm import tqdm
 
     start = time.time()
@@ -271,6 +271,7 @@ def run_suite(plan: Plan, device: str, out_dir, argv=None, progress=True) -> dic
                    "env_step_calls": total, "rollout_and_build_s": rollout_s, "wall_s": time.time() - start},
         "figures": figs,
     }
+    result = jsonable(result)
     write_json(out_dir / "paper_suite.json", result)
     return result
 
