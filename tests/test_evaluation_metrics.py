@@ -139,3 +139,32 @@ def test_training_curves_from_tensorboard_events(tmp_path):
     its, mean, lo, hi = series["ours"]["reward"]
     assert (lo <= mean).all() and (mean <= hi).all() and len(its) == 300
     np.testing.assert_allclose(training_curves.smooth(np.array([1.0, 3.0, 5.0]), 2), [1.0, 2.0, 4.0])
+
+
+def test_trial_windows_and_falls():
+    """rollout._aggregate: the approach window runs from the launch to T, the swing window to the trial's end, and a
+    fall takes the trial out from its step on (NaN series, failed at T if it falls before)."""
+    from types import SimpleNamespace
+
+    from legged_badminton.evaluation.rollout import _aggregate, _RoundBuffers
+
+    env = SimpleNamespace(dt=0.1, env_origins=torch.zeros(2, 3), device="cpu")
+    buf = _RoundBuffers(2, 6, 1, "cpu")  # 6 steps, T at step 4 (clock 0.4 s)
+    buf.f["power"][:] = torch.arange(1.0, 7.0)  # step k records power k + 1
+    buf.f["ee_step"][:] = 0.5
+    buf.f["current"][:] = torch.tensor([1.0, 9.0, 2.0, 3.0, 4.0, 5.0])
+    buf.alive[0] = True
+    buf.alive[1] = torch.tensor([True, True, True, False, False, False])  # env 1 falls at step 4 (clock 0.4)
+    start = {"t_launch": torch.tensor([0.2, 0.2]), "target": torch.tensor([[3.0, 4.0, 1.9], [0.0, 0.0, 1.9]]),
+             "start_xy": torch.zeros(2, 2)}
+    agg, series = _aggregate(env, buf, start, t_step=4)
+    # env 0: launched from clock 0.2 (step index 1): approach = steps 1..3 (clock 0.2, 0.3, 0.4), powers 2, 3, 4
+    assert agg["power_mean"][0].item() == pytest.approx(3.0) and agg["energy"][0].item() == pytest.approx(0.9)
+    assert agg["racket_travel"][0].item() == pytest.approx(1.5)
+    assert agg["arm_current_max"][0].item() == 9.0  # the swing window runs to the end of the trial
+    assert not agg["fell"][0] and not agg["fell_in_trial"][0]
+    # env 1 fell at T: the trial fails, its data stop at the fall
+    assert bool(agg["fell"][1]) and agg["power_mean"][1].item() == pytest.approx(2.5)
+    assert torch.isnan(series["dist"][1, 3:]).all() and not torch.isnan(series["dist"][1, :3]).any()
+    assert torch.isnan(series["power"][0, 0]) and torch.isnan(series["power"][0, 4:]).all()  # outside the approach
+    assert agg["start_distance"][0].item() == pytest.approx(5.0)

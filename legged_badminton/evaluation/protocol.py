@@ -116,12 +116,13 @@ def check_badminton(cfg: EnvCfg, task: str) -> None:
                           f"command); {task!r} has commands {list(cfg.commands)}")
 
 
-def _common(cfg: EnvCfg, protocol: SuiteProtocol, num_envs: int) -> EnvCfg:
+def _common(cfg: EnvCfg, protocol: SuiteProtocol, num_envs: int, observation_noise: bool = False) -> EnvCfg:
     cfg.num_envs = num_envs
     cfg.seed = protocol.seed
     cfg.domain_rand.push_interval_s = None
-    for group in cfg.observations.values():
-        group.enable_noise = False
+    if not observation_noise:
+        for group in cfg.observations.values():
+            group.enable_noise = False
     cfg.torch_compile = protocol.torch_compile
     if protocol.pool_trajectories is not None:
         sh = cfg.commands["shuttle"]
@@ -151,8 +152,9 @@ def trial_env_cfg(cfg: EnvCfg, protocol: SuiteProtocol, perception: str | None =
 
 
 def value_env_cfg(cfg: EnvCfg, protocol: SuiteProtocol) -> EnvCfg:
-    """The task's own episodes (targets, standing envs, start poses as in training) with pushes and observation
-    noise off: the value function is judged on the distribution it was trained on."""
-    cfg = _common(cfg, protocol, protocol.value_envs)
+    """The task's own episodes (targets, standing envs, start poses, observation noise as in training; pushes off,
+    their random impulses only blur the returns): the value function is judged on the distribution it was trained
+    on (a critic that reads the actor's noisy rows, critic_no_enhanced, sees them noisy)."""
+    cfg = _common(cfg, protocol, protocol.value_envs, observation_noise=True)
     cfg.validate()
     return cfg
