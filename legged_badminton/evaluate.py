@@ -100,6 +100,11 @@ def json_safe(metrics: dict) -> dict:
 
 
 def main(argv=None):
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if any(a == "--suite" or a.startswith("--suite=") for a in argv):  # the paper suite has its own options
+        from legged_badminton.evaluation.cli import main as suite_main
+
+        return suite_main(argv)
     from legged_badminton.rl.loading import build_env, build_runner, choose_checkpoint
     from legged_badminton.utils.atomic import atomic_write_text, check_output_file
     from legged_badminton.utils.cli import add_flag, build_cfgs, cli_notes, int_in, make_parser
