@@ -201,3 +201,25 @@ def test_consecutive_gated_measurements_restart_the_track():
     assert [bool(i.gated[0]) for i in infos[:3]] == [True, True, True]
     assert bool(infos[2].reset[0] and infos[2].pending[0]) and bool(infos[3].started[0])
     assert (ekf.position[0] - (xs[19][0, :3] + jump)).norm() < 0.15  # now following the new, consistent track
+
+
+def test_reset_env_accepts_a_restarted_clock():
+    """The training env's clock restarts at every episode: after a reset, measurements at earlier times than the
+    dropped track's start a new track (they are not 'before the state time')."""
+    import torch
+
+    from legged_badminton.perception import ShuttleEKF
+
+    ekf = ShuttleEKF(2)
+    p0, v0 = torch.tensor([5.0, 0.0, 2.0]), torch.tensor([-10.0, 0.0, 5.0])
+    for k in range(1, 6):
+        t = 10.0 + k / 60
+        ekf.step(torch.full((2,), t), (p0 + v0 * t).expand(2, 3), torch.ones(2, dtype=torch.bool))
+    assert bool(ekf.tracking.all())
+    ekf.reset(torch.tensor([True, False]))
+    info = None
+    for k in range(1, 4):
+        t = k / 60  # the new episode's clock
+        info = ekf.step(torch.full((2,), t), (p0 + v0 * t).expand(2, 3), torch.ones(2, dtype=torch.bool))
+    assert bool(ekf.tracking[0]) and not bool(info.bad_time[0])  # env 0 tracks again on its new clock
+    assert bool(info.bad_time[1])  # env 1 was not reset: its old track rejects times before its state

@@ -57,7 +57,8 @@ class ReferenceEKF:
     def reset(self, ids):
         m = torch.zeros(self.state[0].shape[0], dtype=torch.bool)
         m[ids] = True
-        for i, v in ((5, EMPTY), (7, 0), (8, 0), (3, -math.inf), (4, -math.inf)):
+        # a reset also clears the state time (a reset env may restart its clock)
+        for i, v in ((5, EMPTY), (7, 0), (8, 0), (2, -math.inf), (3, -math.inf), (4, -math.inf)):
             self.state[i] = self.state[i].masked_fill(m, v)
 
     def _core(self, t, z, detected, x0, P0, t_state, t_meas, t_accept, status, pending_z, num_updates, num_gated):

@@ -39,7 +39,8 @@ def make_parser():
     from legged_badminton.evaluation.suite import FIGURES
     from legged_badminton.utils.cli import make_parser as base_parser
 
-    p = base_parser("The paper's evaluation suite: Fig. 3, 4, 7 and the deflection error, measured in simulation.")
+    p = base_parser("The paper's evaluation suite: Fig. 3, 4, 7 and the deflection error, measured in simulation.",
+                    "evaluate", prog="python -m legged_badminton.evaluate")
     p.add_argument("--suite", required=True, help="which suite: 'paper'")
     p.add_argument("--out", required=True, help="output directory (created; paper_suite.json and the PNGs)")
     p.add_argument("--policies", help="name=RUN[+RUN...],... with names main, fov_reward, gt_perception, "
