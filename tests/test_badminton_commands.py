@@ -204,3 +204,20 @@ def test_swing_config_validation():
     assert cfg.commands["swing"].targets_per_episode == 6
     assert cfg.episode_length_s >= cfg.commands["swing"].last_swing_s() + STANDING_AFTER_LAST_SWING_S
     assert math.isclose(SwingCommandCfg().first_swing_s[0], 2.0)
+
+
+def test_the_actor_sees_the_camera_measurement():
+    """shuttle_camera carries the measurement delivered this step and D (a reset of other envs must not clear it)."""
+    cfg = small_badminton_cfg(2, standing_ratio=0.0, first_swing_s=(1.3, 1.3))
+    env = get_task("anymal_badminton").env_class(cfg, device="cpu")
+    terms = env.cfg.observations["policy"].terms
+    names = list(terms)
+    start = sum(terms[k].func(env, **terms[k].params).shape[-1] for k in names[:names.index("shuttle_camera")])
+    seen = 0
+    for _ in range(120):
+        obs = env.step(torch.zeros(2, env.num_actions))[0]["policy"]
+        det = obs[:, start + 3]
+        seen += int(det.sum())
+        meas = obs[:, start:start + 3]
+        assert bool((meas[det == 0] == 0).all()) and bool((meas[det == 1].norm(dim=-1) > 1.0).all())
+    assert seen > 10

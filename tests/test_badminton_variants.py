@@ -60,15 +60,15 @@ def test_critic_ablations_change_only_the_critic():
     shared = set(main.observations["policy"].terms)
     no_pre, t1 = cfgs("anymal_badminton_critic_no_preemptive")
     assert set(no_pre.observations["critic"].terms) == full - set(variants.PREEMPTIVE_ROWS)
-    assert t1.critic_obs_groups == main_train.critic_obs_groups == ("critic",)
+    assert t1.obs_groups["critic"] == main_train.obs_groups["critic"] == ["critic"]
     no_enh, t2 = cfgs("anymal_badminton_critic_no_enhanced")
     rows = set(no_enh.observations["critic"].terms)
     assert not rows & (shared | set(variants.ENHANCED_ONLY_ROWS))
     assert set(variants.PREEMPTIVE_ROWS) <= rows and "domain_rand" in rows
-    assert t2.critic_obs_groups == ("policy", "critic")  # the actor's noisy rows instead of the noiseless copies
+    assert t2.obs_groups["critic"] == ["policy", "critic"]  # the actor's noisy rows instead of the noiseless copies
     sym, t3 = cfgs("anymal_badminton_critic_symmetric")
     assert set(sym.observations["critic"].terms) == full
-    assert t3.actor_obs_groups == t3.critic_obs_groups == ("critic",)
+    assert t3.obs_groups["actor"] == t3.obs_groups["critic"] == ["critic"]
     for cfg in (no_pre, no_enh, sym):
         assert set(cfg.observations["policy"].terms) == shared
         assert {k: t.weight for k, t in cfg.rewards.items()} == {k: t.weight for k, t in main.rewards.items()}
@@ -84,8 +84,6 @@ def test_shuttle_in_fov_counts_only_envs_with_a_target():
     swing = SimpleNamespace(has_target=torch.tensor([True, False, True]))
     env = SimpleNamespace(num_envs=3, device="cpu", command=lambda n: {"shuttle": shuttle, "swing": swing}[n])
     torch.testing.assert_close(baseline_terms.shuttle_in_fov(env), torch.tensor([1.0, 0.0, 0.0]))
-    shuttle.last = None
-    torch.testing.assert_close(baseline_terms.shuttle_in_fov(env), torch.zeros(3))
 
 
 def test_true_shuttle_in_camera_is_the_noiseless_camera_frame_position():
@@ -122,6 +120,6 @@ def test_ablation_networks_read_their_groups(name):
     actor, critic, gamma = load_policy(PolicySpec("x", name, None), env, "cpu", seed=0)
     dims = {g: obs[g].shape[1] for g in ("policy", "critic")}
     train = spec.train_cfg()
-    assert actor.obs_dim == sum(dims[g] for g in train.actor_obs_groups)
-    assert critic.obs_dim == sum(dims[g] for g in train.critic_obs_groups)
+    assert actor.obs_dim == sum(dims[g] for g in train.obs_groups["actor"])
+    assert critic.obs_dim == sum(dims[g] for g in train.obs_groups["critic"])
     assert critic(obs).shape == (2, 1) and gamma == train.algorithm.gamma

@@ -46,6 +46,17 @@ class PerceptionStep:
     delivered: torch.Tensor  # (N,) a frame of the current shuttle reached the filter this step
     delivered_in_fov: torch.Tensor  # (N,) ... and the shuttle was in the FOV at its shutter
 
+    @classmethod
+    def empty(cls, n: int, device) -> "PerceptionStep":
+        f = torch.zeros(n, dtype=torch.bool, device=device)
+        return cls(f, torch.zeros(n, 3, device=device), f, f, f)
+
+    def cleared(self, mask: torch.Tensor) -> "PerceptionStep":
+        """This step with the rows of ``mask`` emptied (envs that were just reset have seen nothing yet)."""
+        keep = ~mask
+        return PerceptionStep(self.detected & keep, self.p_cam_meas * keep.unsqueeze(-1), self.in_fov & keep,
+                              self.delivered & keep, self.delivered_in_fov & keep)
+
 
 @dataclass
 class InterceptionEstimate:

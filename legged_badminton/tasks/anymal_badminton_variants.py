@@ -95,9 +95,9 @@ def _train(name: str, constrained: bool = True, actor=None, critic=None):
     def make():
         cfg = badminton_train_cfg(name, constrained=constrained)
         if actor is not None:
-            cfg.actor_obs_groups = actor
+            cfg.obs_groups["actor"] = list(actor)
         if critic is not None:
-            cfg.critic_obs_groups = critic
+            cfg.obs_groups["critic"] = list(critic)
         return cfg
 
     return make

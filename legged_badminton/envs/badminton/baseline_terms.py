@@ -19,8 +19,6 @@ def shuttle_in_fov(env, command: str = "swing", shuttle: str = "shuttle") -> tor
     shuttle's appearance until the swing), so the same weight gives it the same scale (the paper tuned the FOV reward
     "to a scale similar to" the perception reward)."""
     s = env.command(shuttle)
-    if s.last is None:  # before the first step
-        return torch.zeros(env.num_envs, device=env.device)
     return (s.last.in_fov & env.command(command).has_target).float()
 
 

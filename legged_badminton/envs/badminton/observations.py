@@ -55,8 +55,6 @@ def time_to_interception(env, command: str = "swing") -> torch.Tensor:
 def shuttle_in_camera(env, command: str = "shuttle") -> torch.Tensor:
     """The measurement delivered this step in the camera frame (0 where none) and the detection flag D."""
     last = env.command(command).last
-    if last is None:  # before the first step
-        return torch.zeros(env.num_envs, 4, device=env.device)
     return torch.cat([last.p_cam_meas, last.detected.float().unsqueeze(-1)], dim=-1)
 
 
@@ -104,5 +102,5 @@ def perception_error(env, command: str = "swing", shuttle: str = "shuttle") -> t
     est = s.perception.estimate
     ok = (est.valid & c.cur.active).unsqueeze(-1)
     eps = torch.where(ok, est.point - c.cur.pos, 0.0)
-    in_fov = s.last.in_fov if s.last is not None else torch.zeros(env.num_envs, dtype=torch.bool, device=env.device)
+    in_fov = s.last.in_fov
     return torch.cat([eps, in_fov.float().unsqueeze(-1)], dim=-1)

@@ -28,6 +28,7 @@ from legged_badminton.perception import (CameraConfig, EKFConfig, NoiseModelCoef
                                          TrajectoryPool, TrajectoryPoolConfig)
 from legged_badminton.perception.camera_stream import CameraStreamConfig
 from legged_badminton.perception.geometry import matrix_to_quat
+from legged_badminton.perception.training import PerceptionStep
 from legged_badminton.perception.trajectory_pool import ShuttleTrack
 from legged_badminton.utils.math import quat_mul
 
@@ -87,7 +88,7 @@ class ShuttleCommand(CommandTerm):
         self.tag = torch.zeros(n, dtype=torch.long, device=dev)  # shuttles since the reset (frames carry it)
         self.cur, self.nxt = self._empty_track(), self._empty_track()
         self._grid = None  # the crossing-time table (prepare)
-        self.last = None  # the last perception step (observations)
+        self.last = PerceptionStep.empty(n, dev)  # this step's perception (observations, logging)
         self.shuttle_pos = torch.zeros(n, 3, device=dev)  # the current shuttle now (for logging and playback)
 
     def _empty_track(self) -> ShuttleTrack:
@@ -108,7 +109,7 @@ class ShuttleCommand(CommandTerm):
         grid = torch.linspace(lo, hi, max(int(math.ceil((hi - lo) / 0.02)) + 1, 2), device=self.device)
         self._cross_t = self.pool.crossing_table(grid)[0]  # (M, H); entries above a trajectory's apex are never read
         self._grid = (lo, (hi - lo) / (len(grid) - 1), len(grid))
-        self._apex_sorted, self._apex_order = torch.sort(self.pool.apex)
+        self._apex_sorted, self._apex_order = torch.sort(self.pool.apex)  # the training draws' pool, fixed here
 
     def _crossing(self, idx: torch.Tensor, height: torch.Tensor) -> torch.Tensor:
         lo, step, count = self._grid
@@ -123,7 +124,7 @@ class ShuttleCommand(CommandTerm):
         """A shuttle for the ``which`` slot ("current"/"next") where ``mask``: descending through ``height`` at
         ``swing_time`` in the env's court frame. Returns the interception point and the shuttle velocity there."""
         env = self.env
-        m = len(self.pool)
+        m = self._apex_sorted.shape[0]  # the training trajectories (evaluation may append others: add_trajectories)
         count = m - torch.searchsorted(self._apex_sorted, height + self.cfg.apex_margin, right=True)
         pick = m - count + (rng.take1() * count).long().clamp(max=count - 1)
         idx = self._apex_order[pick]
@@ -178,7 +179,7 @@ class ShuttleCommand(CommandTerm):
         # park both slots until the swing command draws (a standing env keeps them: never launched)
         far = self._empty_track()
         self.cur, self.nxt = self._select(mask, far, self.cur), self._select(mask, far, self.nxt)
-        self.last = None
+        self.last = self.last.cleared(mask)
 
     def update(self, rng) -> None:
         cam_pos, cam_quat, cam_ang_vel = self.camera_pose()
@@ -199,8 +200,6 @@ class ShuttleCommand(CommandTerm):
         return pos, quat, env.site_body_ang_vel("camera")
 
     def log(self, stats) -> None:
-        if self.last is None:
-            return
         est = self.perception.estimate
         stats.add_mean("Perception/detection_rate_in_fov", self.last.detected, self.last.delivered_in_fov)
         stats.add_mean("Perception/in_fov", self.last.in_fov, self.time >= self.cur.t_launch)
@@ -216,7 +215,7 @@ class ShuttleCommand(CommandTerm):
     # court). Training never calls these; they overwrite the current shuttle after the term's own draw.
     def add_trajectories(self, pool: TrajectoryPool) -> torch.Tensor:
         """Append the trajectories of ``pool`` (generated with this pool's dt and duration) and return their pool
-        indices. The training draws keep using the original trajectories (``keep``)."""
+        indices. The training draws keep using the original trajectories (those tabulated by ``prepare``)."""
         mine = self.pool
         if pool.pos.shape[1:] != mine.pos.shape[1:] or pool.dt != mine.dt:
             raise ConfigError(f"commands.{self.name}.add_trajectories: expected trajectories of {mine.pos.shape[1]} "
