@@ -59,7 +59,8 @@ def test_play_exports_and_records(trained):
     res = subprocess.run([rerun, "rrd", "verify", str(rrd)], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     dump = subprocess.run([rerun, "rrd", "print", str(rrd)], capture_output=True, text=True, timeout=120).stdout
-    assert "env_0/robot/bodies" in dump and "env_0/target" in dump
+    # the robot's geometry from Newton's viewer, the swing command's own visuals (docs/playback.md)
+    assert "/model/shapes/" in dump and "env_0/swing/true/interception" in dump and "env_0/swing/racket" in dump
 
 
 def test_cli_unknown_task_is_one_line_exit_2():
