@@ -10,14 +10,15 @@ INSTALL_REQUIRES = [
     "rsl-rl-lib==5.5.1",
     "numpy",
     "scipy",
-    "gymnasium",
+    "gymnasium>=1.1",  # legged_badminton.envs.gym: the tasks in its registry (AutoresetMode, vector entry points)
     "opencv-python-headless",
-    "rerun-sdk",
+    "rerun-sdk>=0.46",  # playback (rr.set_sinks, chunk batcher config; tests read .rrd with rerun.chunk)
     "cma",
     "matplotlib",
     "tensorboard",
     "onnx",
     "onnxscript",
+    "onnxruntime",  # the deployment path (legged_badminton.deploy, examples/deploy_policy.py)
 ]
 
 setup(

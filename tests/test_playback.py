@@ -11,9 +11,9 @@ import torch
 from play_envs import badminton_play_env, runner_for
 from rrd_reading import Recording
 
-# seed 46: the first shuttle of env 0 is launched 0.67 s after the reset (swing at 2.15 s); by 1.5 s it has been seen,
-# filtered and turned into a command (the default seed's flies from 1.5 s on, its command would need ~300 frames)
-SEED, STEPS = 46, 150
+# seed 46: the first shuttle of env 0 is launched 0.67 s after the reset (swing at 2.15 s); it is detected from frame
+# 82 on, filtered from 83 and commanded from 87 (the default seed's shuttle flies from 1.5 s on: ~300 frames)
+SEED, STEPS = 46, 110
 
 
 @pytest.fixture(scope="module")

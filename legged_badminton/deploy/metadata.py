@@ -157,10 +157,13 @@ def policy_metadata(env, task: str | None = None, checkpoint: str | None = None)
 
 def _perception(env) -> dict | None:
     """The perception interface of a task with a shuttle command (None without one)."""
+    from legged_badminton.envs.badminton.shuttle_command import ShuttleCommand
+    from legged_badminton.envs.badminton.swing_command import SwingCommand
     from legged_badminton.utils.math import quat_conjugate, quat_mul
 
-    shuttle = next((t for t in env.command_manager.terms.values() if type(t).__name__ == "ShuttleCommand"), None)
-    swing = next((t for t in env.command_manager.terms.values() if type(t).__name__ == "SwingCommand"), None)
+    terms = list(env.command_manager.terms.values())
+    shuttle = next((t for t in terms if isinstance(t, ShuttleCommand)), None)
+    swing = next((t for t in terms if isinstance(t, SwingCommand)), None)
     if shuttle is None:
         return None
     c = shuttle.cfg

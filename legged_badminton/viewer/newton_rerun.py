@@ -47,7 +47,7 @@ class RerunSinkViewer(ViewerRerun):
         # larger chunks than rerun's default 200 ms batches: a playback frame takes ~0.1 s on a CPU and each tiny
         # chunk carries its own schema (the recording is 4x smaller; a live viewer lags by up to a second)
         batcher = rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=1.0))
-        rr.RecordingStream(app_id, make_default=True, batcher_config=batcher)
+        self._recording = rr.RecordingStream(app_id, make_default=True, batcher_config=batcher)
         rr.set_sinks(*sinks, default_blueprint=blueprint)
         rr.set_time(TIMELINE, duration=0.0)
         self._rerun_initialized = True
@@ -72,7 +72,5 @@ class RerunSinkViewer(ViewerRerun):
 
     def close(self) -> None:
         """Flush every sink (the file is complete when this returns) and disconnect."""
-        rec = rr.get_global_data_recording()
-        if rec is not None:
-            rec.flush()
+        self._recording.flush()
         super().close()

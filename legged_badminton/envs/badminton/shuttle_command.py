@@ -230,58 +230,72 @@ class ShuttleCommand(CommandTerm):
     def debug_vis(self, vis, env_ids: list[int]) -> None:
         """The court and net (each env's court frame), the true shuttle and its trail, the detections delivered to
         the filter, the EKF state and the path it predicts, the camera frustum, and the perception error series."""
+        from legged_badminton.viewer import palette
+
+        ids = torch.as_tensor(env_ids, device=self.device)
+        self._vis_court(vis, ids, palette)
+        self._vis_shuttle(vis, ids, palette)
+        self._vis_perception(vis, ids, palette)
+
+    def _vis_court(self, vis, ids: torch.Tensor, c) -> None:
+        """Court lines draped 1 cm over the terrain, the net (BWF heights), the court's floor: static, court frame."""
         import numpy as np
 
         from legged_badminton.envs.badminton import court
-        from legged_badminton.viewer import palette as c
         from legged_badminton.viewer import shapes
 
-        env, ids = self.env, torch.as_tensor(env_ids, device=self.device)
-        k = len(env_ids)
+        env, k = self.env, len(ids)
         origin = env.env_origins[ids] * torch.tensor([1.0, 1.0, 0.0], device=self.device)  # court frame: world z
         vis.frame("court", origin)
-        # court lines draped 1 cm over the terrain (court frame), the net (BWF heights), the court's floor
         xy = torch.as_tensor(shapes.subdivide(court.court_lines(), 0.25), dtype=torch.float32, device=self.device)
         z = env.terrain_height(xy[None] + origin[:, None, None, :2]) + 0.01
         vis.segments("court/lines", torch.cat([xy.expand(k, *xy.shape), z.unsqueeze(-1)], dim=-1),
                      color=c.COURT_LINES, width=0.02, static=True)
-        net = shapes.vertical_grid((court.NET_X, -court.DOUBLES_HALF_WIDTH), (court.NET_X, court.DOUBLES_HALF_WIDTH),
-                                   court.NET_HEIGHT - 0.76, court.NET_HEIGHT, 0.1)
-        posts = [[[court.NET_X, y, 0.0], [court.NET_X, y, court.NET_HEIGHT]] for y in (-court.DOUBLES_HALF_WIDTH, court.DOUBLES_HALF_WIDTH)]
-        vis.segments("court/net", np.concatenate([net, posts])[None].repeat(k, axis=0), color=c.NET,
-                     width=0.008, static=True)
-        floor, tri = shapes.floor_rectangle(court.BACK_X - 1.0, court.OPPONENT_BACK_X + 1.0,
-                                            -court.DOUBLES_HALF_WIDTH - 1.0, court.DOUBLES_HALF_WIDTH + 1.0, -0.002)
+        half = court.DOUBLES_HALF_WIDTH
+        net = shapes.vertical_grid((court.NET_X, -half), (court.NET_X, half), court.NET_HEIGHT - 0.76,
+                                   court.NET_HEIGHT, 0.1)
+        posts = [[[court.NET_X, y, 0.0], [court.NET_X, y, court.NET_HEIGHT]] for y in (-half, half)]
+        vis.segments("court/net", np.concatenate([net, posts])[None].repeat(k, axis=0), color=c.NET, width=0.008,
+                     static=True)
+        floor, tri = shapes.floor_rectangle(court.BACK_X - 1.0, court.OPPONENT_BACK_X + 1.0, -half - 1.0, half + 1.0,
+                                            -0.002)
         vis.mesh("court/floor", floor[None].repeat(k, axis=0), tri, color=c.COURT_FLOOR, static=True)
 
+    def _vis_shuttle(self, vis, ids: torch.Tensor, c) -> None:
+        """The true shuttle while it flies and its last 1.5 s (the pool's own samples); the detections delivered to
+        the filter (a new shuttle, i.e. a new launch time, starts a new set)."""
         track = ShuttleTrack(**{f: getattr(self.cur, f)[ids] for f in _TRACK_FIELDS})
         now = self.time[ids]
         p, _, flying = self.pool.lookup(track, now)
         vis.points("shuttle", p, radius=0.04, color=c.TRUE, mask=flying)
-        trail_s = 1.5  # the last 1.5 s of the true flight, from the pool's own samples
+        trail_s = 1.5
         n = int(round(trail_s / self.pool.dt)) + 1
         t0 = torch.maximum(now - trail_s, track.t_launch)
         trail, _, trail_flying = self.pool.lookup_sequence(track, t0, n)
         t_k = t0[:, None] + torch.arange(n, device=self.device) * self.pool.dt
         vis.polyline("shuttle_trail", trail, valid=trail_flying & (t_k <= now[:, None] + 1e-6), color=c.TRUE,
                      width=0.01, mask=now >= track.t_launch)
-        hit, point = self.delivered_detection()  # a new shuttle (a new launch time) starts a new set of detections
+        hit, point = self.delivered_detection()
         vis.history("detections", point[ids], add=hit[ids], key=track.t_launch, radius=0.025, color=c.DETECTION)
+
+    def _vis_perception(self, vis, ids: torch.Tensor, c) -> None:
+        """The EKF state and its path (rolled forward by the filter's own flight model, 2 s or to the floor), the
+        camera frustum (the optical frame at the camera site, the task's FOV) and the perception error."""
+        import numpy as np
 
         ekf = self.perception.ekf
         tracking = ekf.tracking[ids]
         vis.points("ekf/state", ekf.position[ids], radius=0.045, color=c.ESTIMATE, mask=tracking)
-        if bool(tracking.any()):  # the filter's path: its state rolled forward by its own flight model (to the floor)
-            path = [ekf.position[ids].double().cpu().numpy()]
-            p, v = path[0], ekf.velocity[ids].double().cpu().numpy()
-            for _ in range(50):  # 2 s at 0.04 s (RK4; the flight model's numpy path: 50 small steps, not 50 launches)
+        path = np.zeros((len(ids), 2, 3))
+        if bool(tracking.any()):
+            p, v = ekf.position[ids].double().cpu().numpy(), ekf.velocity[ids].double().cpu().numpy()
+            path = [p]
+            for _ in range(50):  # 2 s at 0.04 s, RK4 on numpy: 50 small steps rather than 50 x 30 torch launches
                 p, v = ekf.flight.step(p, v, 0.04)
                 path.append(p)
             path = np.stack(path, axis=1)
-            vis.polyline("ekf/predicted_path", path, valid=path[..., 2] >= 0.0, color=c.ESTIMATE, width=0.008,
-                         mask=tracking)
-        else:
-            vis.polyline("ekf/predicted_path", np.zeros((len(env_ids), 2, 3)), mask=tracking)
+        vis.polyline("ekf/predicted_path", path, valid=path[..., 2] >= 0.0, color=c.ESTIMATE, width=0.008,
+                     mask=tracking)
 
         cam_pos, cam_quat, _ = self.camera_pose()
         vis.camera("camera", cam_pos[ids], cam_quat[ids], hfov_deg=self.cfg.camera_hfov_deg,

@@ -339,27 +339,25 @@ class SwingCommand(CommandTerm):
         m/s (19 m/s: 0.95 m), normals 0.3 m long."""
         from legged_badminton.viewer import palette as c
 
+        vel_s, normal_m = 0.05, 0.3  # arrow lengths: s of travel per m/s; m
         env, ids = self.env, torch.as_tensor(env_ids, device=self.device)
         told, active = self.obs_valid[ids], self.cur.active[ids]
         pos = self.obs_pos[ids]
         vis.points("told/interception", pos, radius=0.06, color=c.TOLD, mask=told)
-        vis.arrows("told/racket_velocity", pos, self.obs_vel[ids] * VEL_ARROW_S, color=c.TOLD, mask=told)
-        vis.arrows("told/face_normal", pos, self.obs_normal[ids] * NORMAL_ARROW_M, color=c.TOLD, radius=0.015,
+        vis.arrows("told/racket_velocity", pos, self.obs_vel[ids] * vel_s, color=c.TOLD, mask=told)
+        vis.arrows("told/face_normal", pos, self.obs_normal[ids] * normal_m, color=c.TOLD, radius=0.015,
                    mask=told)
         true = self.cur.pos[ids]
         vis.points("true/interception", true, radius=0.05, color=c.TRUE, mask=active)
-        vis.arrows("true/racket_velocity", true, self.cur.vel[ids] * VEL_ARROW_S, color=c.TRUE_FAINT, mask=active)
-        vis.arrows("true/face_normal", true, self.cur.normal[ids] * NORMAL_ARROW_M, color=c.TRUE_FAINT,
+        vis.arrows("true/racket_velocity", true, self.cur.vel[ids] * vel_s, color=c.TRUE_FAINT, mask=active)
+        vis.arrows("true/face_normal", true, self.cur.normal[ids] * normal_m, color=c.TRUE_FAINT,
                    radius=0.015, mask=active)
         ee = env.ee_pos_w[ids]
         vis.points("racket/sweet_spot", ee, radius=0.035, color=c.RACKET)
-        vis.arrows("racket/face_normal", ee, racket_normal(env)[ids] * NORMAL_ARROW_M, color=c.RACKET, radius=0.012)
-        vis.arrows("racket/velocity", ee, env.ee_vel_w[ids] * VEL_ARROW_S, color=c.RACKET)
+        vis.arrows("racket/face_normal", ee, racket_normal(env)[ids] * normal_m, color=c.RACKET, radius=0.012)
+        vis.arrows("racket/velocity", ee, env.ee_vel_w[ids] * vel_s, color=c.RACKET)
         vis.scalar("time_to_swing", self.obs_time[ids], mask=told, title="time to the swing the policy is told [s]")
 
-
-VEL_ARROW_S = 0.05  # playback: velocity arrows are this many seconds of travel long
-NORMAL_ARROW_M = 0.3  # playback: face-normal arrows are this long [m]
 
 
 def racket_normal(env) -> torch.Tensor:
