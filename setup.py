@@ -10,9 +10,9 @@ INSTALL_REQUIRES = [
     "rsl-rl-lib==5.5.1",
     "numpy",
     "scipy",
-    "gymnasium",
+    "gymnasium>=1.1",  # legged_badminton.envs.gym: the tasks in its registry (AutoresetMode, vector entry points)
     "opencv-python-headless",
-    "rerun-sdk",
+    "rerun-sdk>=0.46",  # playback (rr.set_sinks, chunk batcher config; tests read .rrd with rerun.chunk)
     "cma",
     "matplotlib",
     "tensorboard",
@@ -21,6 +21,7 @@ INSTALL_REQUIRES = [
     "tqdm",  # progress bars of play / evaluate
     "pyyaml",  # a run's params/*.yaml
     "gitpython",  # a run's git state (rsl-rl's logger also needs it)
+    "onnxruntime",  # the deployment path (legged_badminton.deploy, examples/deploy_policy.py)
 ]
 
 # Console commands beside `python legged_badminton/train.py` etc.; each target returns the exit code.
