@@ -77,7 +77,7 @@ def test_play_exports_and_records(trained):
     onnx_path = out["export_dir"] / "policy.onnx"
     onnx.checker.check_model(onnx.load(str(onnx_path)))
     # one self-contained file each, nothing half-written beside them
-    assert sorted(p.name for p in out["export_dir"].iterdir()) == ["policy.onnx", "policy.pt"]
+    assert sorted(p.name for p in out["export_dir"].iterdir()) == ["policy.json", "policy.onnx", "policy.pt"]
     assert not list(run.glob(".tmp-*"))
     jit = torch.jit.load(str(out["export_dir"] / "policy.pt"))
     assert jit(torch.zeros(1, 67)).shape == (1, 18)
