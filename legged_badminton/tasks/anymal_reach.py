@@ -3,6 +3,7 @@ time (a ground-truth command from a box in the robot's yaw frame, visible from t
 
 from legged_badminton.envs.badminton import observations as obs
 from legged_badminton.envs.badminton import rewards as rew
+from legged_badminton.envs.badminton.config import regularization_rewards
 from legged_badminton.envs.badminton.swing_command import BoxTargetsCfg, SwingCommandCfg, SwingRulesCfg
 from legged_badminton.envs.base import mdp
 from legged_badminton.envs.base.config import EnvCfg, NoiseCfg, ObsGroupCfg, ObsTermCfg, RewardTermCfg
@@ -37,12 +38,7 @@ def make_env_cfg() -> EnvCfg:
     rewards = {
         "ee_pos_tracking": RewardTermCfg(rew.ee_pos_tracking, weight=6400.0, params={"sigma": 0.1}),
         "stand_still": RewardTermCfg(rew.stand_still, weight=16.0, params={"sigma": 0.1}),
-        "torques": RewardTermCfg(mdp.torques_l2, weight=-1e-5),
-        "joint_acc": RewardTermCfg(mdp.joint_acc_l2, weight=-1e-6),
-        "action_rate": RewardTermCfg(mdp.action_rate_l2, weight=-0.03),
-        "collision": RewardTermCfg(mdp.collision, weight=-2.0),
-        "joint_pos_limits": RewardTermCfg(mdp.joint_pos_limits, weight=-1.0),
-        "joint_torque_limits": RewardTermCfg(mdp.joint_torque_limits, weight=-1e-3),
+        **regularization_rewards(),
         "base_orientation": RewardTermCfg(mdp.base_orientation_l2, weight=-2.0),
         "termination": RewardTermCfg(mdp.termination, weight=-200.0),
     }

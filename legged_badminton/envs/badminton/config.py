@@ -59,6 +59,18 @@ def critic_group() -> ObsGroupCfg:
     })
 
 
+def regularization_rewards() -> dict[str, RewardTermCfg]:
+    """The regularization rows of table S1 (L2 terms, the paper's scales), shared by the swing tasks."""
+    return {
+        "torques": RewardTermCfg(mdp.torques_l2, weight=-1e-5),
+        "joint_acc": RewardTermCfg(mdp.joint_acc_l2, weight=-1e-6),
+        "action_rate": RewardTermCfg(mdp.action_rate_l2, weight=-0.03),
+        "collision": RewardTermCfg(mdp.collision, weight=-2.0),
+        "joint_pos_limits": RewardTermCfg(mdp.joint_pos_limits, weight=-1.0),
+        "joint_torque_limits": RewardTermCfg(mdp.joint_torque_limits, weight=-1e-3),
+    }
+
+
 def rewards(impact_bodies: list[str] | None) -> dict[str, RewardTermCfg]:
     """Table S1 with the paper's scales; impact, joint-velocity limit and termination are ours (see docs)."""
     return {
@@ -67,12 +79,7 @@ def rewards(impact_bodies: list[str] | None) -> dict[str, RewardTermCfg]:
         "ee_swing_velocity": RewardTermCfg(rew.ee_swing_velocity, weight=1200.0, params={"sigma": 4.0}),
         "perception_error": RewardTermCfg(rew.perception_error, weight=3.0),
         "face_the_net": RewardTermCfg(rew.face_the_net, weight=0.5),
-        "torques": RewardTermCfg(mdp.torques_l2, weight=-1e-5),
-        "joint_acc": RewardTermCfg(mdp.joint_acc_l2, weight=-1e-6),
-        "action_rate": RewardTermCfg(mdp.action_rate_l2, weight=-0.03),
-        "collision": RewardTermCfg(mdp.collision, weight=-2.0),
-        "joint_pos_limits": RewardTermCfg(mdp.joint_pos_limits, weight=-1.0),
-        "joint_torque_limits": RewardTermCfg(mdp.joint_torque_limits, weight=-1e-3),
+        **regularization_rewards(),
         "stand_still": RewardTermCfg(rew.stand_still, weight=16.0, params={"sigma": 0.1}),
         "impact": RewardTermCfg(mdp.link_z_acc_l2, weight=-1e-5, params={"bodies": impact_bodies}),
         "joint_vel_limits": RewardTermCfg(mdp.joint_vel_limits, weight=-1.0),
