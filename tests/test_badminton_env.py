@@ -121,3 +121,26 @@ def test_badminton_stages_trace_without_graph_breaks_and_step_like_eager():
     assert not dynamo.utils.counters["graph_break"], dict(dynamo.utils.counters["graph_break"])
     assert torch.allclose(eager, compiled, atol=1e-4, rtol=1e-4)
     assert float(compiled[:, -2:].sum()) == 2  # both envs were reset inside the rollout (step 45), after a swing (30)
+
+
+def test_arm_dynamics_are_randomized_per_world_and_the_critic_sees_the_draws():
+    """Friction, damping and armature reach the solver per world (MuJoCo-Warp's per-world dof fields), the PD gains
+    the actuator kernel; the critic's actuator_rand rows are the drawn scales."""
+    e = get_task("anymal_badminton").env_class(small_badminton_cfg(3), device="cpu")
+    arm = [e.joint_names.index(j) for j in ("SH_ROT", "SH_FLE", "EL_FLE", "FA_ROT", "WRIST_1", "WRIST_2")]
+    params = e.actuator_rand_params
+    assert params.shape == (3, 30)  # friction, damping, armature, kp, kd x 6 arm joints
+    r = e.cfg.domain_rand.actuators["arm"]
+    fr = params[:, 0:6]
+    assert bool(((fr >= r.friction[0]) & (fr <= r.friction[1])).all()) and not torch.allclose(fr[0], fr[1])
+    dofs = torch.as_tensor(e._qd_index)[arm]
+    arm_mj = e.solver.mjw_model.dof_armature.numpy()  # (worlds, dofs)
+    base = torch.as_tensor(e.actuators_resolved.armature)[arm].float()
+    got = torch.as_tensor(arm_mj[:, dofs.numpy()])
+    torch.testing.assert_close(got, base * params[:, 12:18], rtol=1e-5, atol=1e-7)
+    kp = torch.as_tensor(e.actuator._kp.numpy())[:, arm]
+    torch.testing.assert_close(kp, torch.as_tensor(e.actuators_resolved.kp)[arm].float() * params[:, 18:24],
+                               rtol=1e-5, atol=1e-5)
+    legs = [i for i in range(e.num_actions) if i not in arm]
+    assert torch.equal(torch.as_tensor(e.actuator._kp.numpy())[:, legs],
+                       torch.as_tensor(e.actuators_resolved.kp)[legs].float().expand(3, -1))

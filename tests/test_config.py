@@ -112,3 +112,51 @@ def test_action_std_is_bounded_in_the_built_actor():
         actor.mlp[-2].bias[3:] = 50.0  # log-std head far beyond the range
     actor(obs, stochastic_output=True)
     assert torch.allclose(actor.output_std, torch.full((5, 3), TrainCfg().std_range[1]))
+
+
+def test_env_config_errors_name_the_field():
+    """Issue 16's config probes: each is a ConfigError naming the field, raised by validate() before any env exists."""
+    import dataclasses
+
+    from legged_badminton.envs import get_task
+    from legged_badminton.envs.base.config import ActuatorRandCfg, RewardTermCfg
+    from legged_badminton.envs.base import mdp
+    from legged_badminton.errors import ConfigError
+
+    def fresh():
+        return get_task("anymal_badminton").env_cfg()
+
+    cases = []
+    c = fresh(); c.robot.penalized_contact_bodies = ["(unclosed"]; cases.append((c, r"env.robot.penalized_contact_bodies: '\(unclosed' is not a valid regular expression"))
+    c = fresh(); c.rewards["torques"].weight = "big"; cases.append((c, r"env.rewards.torques.weight: expected a finite number, got 'big'"))
+    c = fresh(); c.rewards["torques"].weight = float("nan"); cases.append((c, r"env.rewards.torques.weight"))
+    c = fresh(); c.terrain.resolution = 0; cases.append((c, r"env.terrain.resolution"))
+    c = fresh(); c.domain_rand.friction_range = (1.25, 0.5); cases.append((c, r"env.domain_rand.friction_range: expected \(low, high\)"))
+    c = fresh(); c.domain_rand.actuators["arm"] = ActuatorRandCfg(armature=(1.2, 0.8)); cases.append((c, r"env.domain_rand.actuators.arm.armature"))
+    c = fresh(); c.rewards["ee_pos_tracking"].params = {"sigmaa": 0.1}; cases.append((c, r"env.rewards.ee_pos_tracking.params: \['sigmaa'\] not accepted by ee_pos_tracking\(env, sigma, command\)"))
+    c = fresh(); c.observations["policy"].terms["joint_vel"].scale = None; cases.append((c, r"env.observations.policy.joint_vel.scale"))
+    c = fresh(); c.init_state.yaw = -1.0; cases.append((c, r"env.init_state"))
+    c = fresh(); c.commands["swing"] = "swing"; cases.append((c, r"env.commands.swing: expected a CommandTermCfg"))
+    c = fresh(); c.rewards["impact"] = RewardTermCfg(mdp.link_z_acc_l2, weight=-1.0, params={"body": ["x"]}); cases.append((c, r"env.rewards.impact.params: \['body'\]"))
+    for cfg, msg in cases:
+        with pytest.raises(ConfigError, match=msg):
+            cfg.validate()
+    # a task setting is a typed field: a typo is an error at once, not a key nobody reads
+    from legged_badminton.envs.badminton.swing_command import SwingCommandCfg
+
+    with pytest.raises(TypeError, match="standing_ration"):
+        SwingCommandCfg(standing_ration=0.2)
+    with pytest.raises(TypeError):
+        dataclasses.replace(fresh().commands["shuttle"], perceptoin="ekf")
+
+
+def test_unknown_actuator_group_in_randomization_is_named():
+    from legged_badminton.envs import get_task
+    from legged_badminton.envs.base.config import ActuatorRandCfg
+    from legged_badminton.errors import ConfigError
+
+    cfg = get_task("anymal_reach").env_cfg()
+    cfg.num_envs = 1
+    cfg.domain_rand.actuators = {"wrist": ActuatorRandCfg(friction=(0.5, 1.5))}
+    with pytest.raises(ConfigError, match=r"env.domain_rand.actuators: 'wrist' is not an actuator group; groups: \['legs', 'arm'\]"):
+        get_task("anymal_reach").env_class(cfg, device="cpu")
