@@ -13,13 +13,16 @@ import legged_badminton.envs.gym as lg
 def test_every_task_is_registered_by_entry_point_with_a_play_variant():
     from legged_badminton.envs import registered_tasks
 
+    # tasks registered after this module's import (the tests' point-mass tasks) join on the next register_tasks()
+    ids = lg.register_tasks()
     for task in registered_tasks():
         for play in (False, True):
             spec = gym.spec(lg.gym_id(task, play))
             assert spec.entry_point == "legged_badminton.envs.gym:LeggedGymEnv"
             assert spec.vector_entry_point == "legged_badminton.envs.gym:LeggedVectorEnv"
             assert spec.kwargs == {"task": task, "play": play}
-    assert lg.register_tasks() == [lg.gym_id(t, p) for t in registered_tasks() for p in (False, True)]  # idempotent
+    assert ids == [lg.gym_id(t, p) for t in registered_tasks() for p in (False, True)]
+    assert lg.register_tasks() == ids  # idempotent
 
 
 @pytest.mark.filterwarnings("ignore:.*infinity.*", "ignore:.*normalized space.*")

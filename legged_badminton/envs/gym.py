@@ -159,7 +159,10 @@ class LeggedGymEnv(gym.Env):
 
 
 def register_tasks() -> list[str]:
-    """Register every task (training and play config) with gymnasium; returns the ids (already registered: kept)."""
+    """Register every task (training and play config) with gymnasium; returns the ids (already registered: kept).
+
+    Importing this module calls it once; a task registered with the project's registry later (a user's own task file
+    imported afterwards) joins gymnasium's registry on the next call."""
     from legged_badminton.envs import registered_tasks
 
     ids = []
