@@ -10,7 +10,6 @@ grid, up to 3 s), qualification and hold logic. torch and OpenCV are limited to 
 
 from __future__ import annotations
 
-import argparse
 import platform
 import statistics
 import time
@@ -21,11 +20,12 @@ import torch
 
 from legged_badminton.perception import CameraModel, ShuttleFlightModel, ShuttlePerceptionPipeline, StereoRig
 from legged_badminton.perception.synthetic_stereo import cluttered_background, render_stereo_pair
+from legged_badminton.utils.cli import Parser, add_flag
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--frames", type=int, default=300)
+    ap = Parser()
+    add_flag(ap, "--frames", type=int, default=300)
     args = ap.parse_args()
     torch.set_num_threads(1)
     cv2.setNumThreads(1)

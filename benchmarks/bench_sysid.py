@@ -5,7 +5,6 @@ Runs on CUDA when a GPU is present (Warp's default device), else on CPU:
 Prints the device, wall time per stage and the verdict.
 """
 
-import argparse
 import os
 import tempfile
 import time
@@ -16,12 +15,13 @@ import warp as wp
 
 from legged_badminton.sysid import conceal, diagnose, recording, report
 from legged_badminton.sysid.sim import nominal_model, robot_spec
+from legged_badminton.utils.cli import Parser, add_flag
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--duration", type=float, default=60.0)
-    ap.add_argument("--effect", default="coulomb_friction")
+    ap = Parser()
+    add_flag(ap, "--duration", type=float, default=60.0)
+    add_flag(ap, "--effect", default="coulomb_friction")
     a = ap.parse_args()
     wp.init()
     spec = robot_spec("dynaarm")

@@ -14,7 +14,6 @@ branches, CUDA-only paths) get a different hash and are compiled there as usual,
 
 from __future__ import annotations
 
-import argparse
 import sys
 import tarfile
 import time
@@ -22,12 +21,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from legged_badminton.utils.cli import Parser, add_flag  # noqa: E402
+
 
 def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--arch", type=int, nargs="+", default=[90])
-    p.add_argument("--out", required=True, help="tar.xz of the compiled CUDA artifacts")
-    p.add_argument("--tasks", nargs="*", default=["anymal_reach"])
+    p = Parser(description=__doc__)
+    add_flag(p, "--arch", type=int, nargs="+", default=[90])
+    add_flag(p, "--out", required=True, help="tar.xz of the compiled CUDA artifacts")
+    add_flag(p, "--tasks", nargs="*", default=["anymal_reach"])
     args = p.parse_args()
     import torch
     import warp as wp

@@ -8,7 +8,6 @@ later source wins.
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
@@ -17,16 +16,17 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
+from legged_badminton.utils.cli import Parser, add_flag
 
 PANELS = [("Train/mean_reward", "mean episode reward"), ("Task/reach_error", "reach error at swing time [m]"),
           ("Task/success_rate", "success rate (error < 0.1 m)"), ("Episode_Termination/terminated", "fall rate")]
 
 
 def main():
-    p = argparse.ArgumentParser()
+    p = Parser()
     p.add_argument("events", nargs="+")
-    p.add_argument("--out", required=True)
-    p.add_argument("--json")
+    add_flag(p, "--out", required=True)
+    add_flag(p, "--json")
     a = p.parse_args()
     series: dict[str, dict[int, float]] = {}
     for src in a.events:

@@ -20,7 +20,6 @@ policy act is play.py's job.
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from collections import deque
@@ -38,6 +37,7 @@ from legged_badminton.perception import (EKFConfig, PipelineConfig, ShuttleFligh
                                          StereoRig, predict_interception)
 from legged_badminton.perception.camera import CameraModel
 from legged_badminton.perception.synthetic_stereo import cluttered_background, render_stereo_pair
+from legged_badminton.utils.cli import Parser, add_flag
 
 LATENCY_S = 0.10  # shutter -> pipeline result (the paper's robot: 60-160 ms)
 SHUTTLE_P0 = (6.5, 0.3, 1.0)  # launch on the opponent's side, court frame [m]
@@ -128,10 +128,10 @@ def run(policy_path: str | Path, seconds: float = 2.5, seed: int = 0, verbose: b
 
 
 def main(argv=None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = Parser(description=__doc__.split("\n\n")[0])
     p.add_argument("policy", help="policy.onnx exported by play.py (logs/<task>/<run>/exported/policy.onnx)")
-    p.add_argument("--seconds", type=float, default=2.5, help="length of the run [s]")
-    p.add_argument("--seed", type=int, default=0)
+    add_flag(p, "--seconds", type=float, default=2.5, help="length of the run [s]")
+    add_flag(p, "--seed", type=int, default=0)
     args = p.parse_args(argv)
     return run(args.policy, args.seconds, args.seed)
 

@@ -4,7 +4,8 @@
 that the swing command records (``env.command('swing').swing_results()``); the success criterion is its ``success_radius``
 (0.1 m) at the commanded time.
 CLI: ``python -m legged_badminton.evaluate --task anymal_reach [--load_run R] [--num_envs N] [--steps S] [--out F]``
-(or ``lb-evaluate``): stdout carries the metrics as JSON and nothing else (progress and model printouts go to
+(or ``lb-evaluate``), in the play config (``envs/play_config.py``: observation noise, domain randomization and pushes off;
+``--noise``, ``--domain_rand``, ``--pushes`` keep them; the perception's own noise model always stays): stdout carries the metrics as JSON and nothing else (progress and model printouts go to
 stderr); undefined metrics (no swing) are ``null``; ``--out`` is checked before the evaluation and written
 atomically.
 """
@@ -105,6 +106,7 @@ def main(argv=None):
         from legged_badminton.evaluation.cli import main as suite_main
 
         return suite_main(argv)
+    from legged_badminton.envs.play_config import add_play_cfg_args, play_env_cfg_from_args
     from legged_badminton.rl.loading import build_env, build_runner, choose_checkpoint
     from legged_badminton.utils.atomic import atomic_write_text, check_output_file
     from legged_badminton.utils.cli import add_flag, build_cfgs, cli_notes, int_in, make_parser
@@ -117,6 +119,7 @@ def main(argv=None):
     add_flag(p, "--ground_truth_command", action="store_true",
              help="the policy is told the true interception from the launch on (the paper's Level I) instead of "
                   "what its perception estimates")
+    add_play_cfg_args(p)
     args = p.parse_args(argv)
     configure_warp_output(args.verbose)
     for line in cli_notes(args):
@@ -127,7 +130,8 @@ def main(argv=None):
         spec, env_cfg, train_cfg, device = build_cfgs(args)
         ckpt_path, ckpt = choose_checkpoint(args.logs_root, spec.name, train_cfg, lambda m: note(f"[evaluate] {m}"))
         note(f"[evaluate] checkpoint {ckpt_path} (iteration {ckpt['iter']})")
-        env_cfg.domain_rand.push_interval_s = None
+        # the play config (legged_gym's): observation noise, domain randomization and pushes off unless asked
+        env_cfg = play_env_cfg_from_args(env_cfg, args)
         if args.ground_truth_command:
             set_ground_truth_command(env_cfg)
         env = build_env(spec, env_cfg, device, "[evaluate]")
@@ -139,6 +143,7 @@ def main(argv=None):
     metrics["checkpoint"] = str(ckpt_path)
     metrics["seed"] = env_cfg.seed
     metrics["command"] = "ground_truth" if args.ground_truth_command else "perceived"
+    metrics["training_randomization"] = {"noise": args.noise, "domain_rand": args.domain_rand, "pushes": args.pushes}
     metrics = json_safe(metrics)
     text = json.dumps(metrics, indent=2, allow_nan=False)
     if out is not None:

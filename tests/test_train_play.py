@@ -109,6 +109,8 @@ def test_evaluate_prints_only_json_with_null_for_undefined_metrics(trained, tmp_
     metrics = json.loads(res.out)  # stdout is the JSON and nothing else (model printouts went to stderr)
     assert metrics["steps"] == 3 and metrics["swings"] == 0 and metrics["success_rate"] is None
     assert json.loads(out.read_text()) == metrics
+    # evaluated in the play config unless asked otherwise
+    assert metrics["training_randomization"] == {"noise": False, "domain_rand": False, "pushes": False}
     assert "Actor Model" in res.err and " load on device " not in res.err + res.out  # Warp's module lines are quiet
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import copy
 
 from legged_badminton.envs.base.config import ActuatorRandCfg, EnvCfg
+from legged_badminton.utils.cli import add_flag
 
 
 def play_env_cfg(cfg: EnvCfg, *, noise: bool = False, domain_rand: bool = False, pushes: bool = False) -> EnvCfg:
@@ -40,10 +41,10 @@ def play_env_cfg(cfg: EnvCfg, *, noise: bool = False, domain_rand: bool = False,
 
 def add_play_cfg_args(parser) -> None:
     """The flags that turn the training randomization back on (play.py, evaluation)."""
-    parser.add_argument("--noise", action="store_true", help="keep the policy's observation noise (default: off)")
-    parser.add_argument("--domain_rand", action="store_true",
+    add_flag(parser, "--noise", action="store_true", help="keep the policy's observation noise (default: off)")
+    add_flag(parser, "--domain_rand", action="store_true",
                         help="keep the domain randomization: friction, base mass, actuator dynamics (default: off)")
-    parser.add_argument("--pushes", action="store_true", help="keep the random pushes (default: off)")
+    add_flag(parser, "--pushes", action="store_true", help="keep the random pushes (default: off)")
 
 
 def play_env_cfg_from_args(cfg: EnvCfg, args) -> EnvCfg:

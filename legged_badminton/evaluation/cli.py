@@ -37,35 +37,35 @@ def _speeds(text: str) -> tuple[float, ...]:
 
 def make_parser():
     from legged_badminton.evaluation.suite import FIGURES
-    from legged_badminton.utils.cli import make_parser as base_parser
+    from legged_badminton.utils.cli import add_flag, make_parser as base_parser
 
     p = base_parser("The paper's evaluation suite: Fig. 3, 4, 7 and the deflection error, measured in simulation.",
                     "evaluate", prog="python -m legged_badminton.evaluate")
-    p.add_argument("--suite", required=True, help="which suite: 'paper'")
-    p.add_argument("--out", required=True, help="output directory (created; paper_suite.json and the PNGs)")
-    p.add_argument("--policies", help="name=RUN[+RUN...],... with names main, fov_reward, gt_perception, "
+    add_flag(p, "--suite", required=True, help="which suite: 'paper'")
+    add_flag(p, "--out", required=True, help="output directory (created; paper_suite.json and the PNGs)")
+    add_flag(p, "--policies", help="name=RUN[+RUN...],... with names main, fov_reward, gt_perception, "
                                       "ppo_penalty, critic_no_preemptive, critic_no_enhanced, critic_symmetric")
-    p.add_argument("--untrained", action="store_true",
+    add_flag(p, "--untrained", action="store_true",
                    help="policies without a run get untrained networks (smoke tests; labelled UNTRAINED)")
-    p.add_argument("--scenarios", default=",".join(FIGURES), help=f"comma list of figures (default all: {FIGURES})")
-    p.add_argument("--trials_per_cell", type=int, help="grid trials per cell, at least (default 100; paper 1650)")
-    p.add_argument("--cell", type=float, help="grid spacing [m] (default 0.5)")
-    p.add_argument("--grid_x", help="LOW:HIGH cell centres along x [m] (default -3:3; write --grid_x=-3:3)")
-    p.add_argument("--grid_y", help="LOW:HIGH cell centres along y [m] (default -2.5:2.5; write --grid_y=-2.5:2.5)")
-    p.add_argument("--swing_height", type=float, help="grid swing height above the nominal base [m] (default 1.25)")
-    p.add_argument("--sweep_height", type=float, help="Fig. 3C target height above the base [m] (default 1.3)")
-    p.add_argument("--speeds", help="Fig. 3C commanded speeds, START:STOP:STEP or a list (default 2:19:1)")
-    p.add_argument("--sweep_trials", type=int, help="trials per commanded speed (default: one round shared)")
-    p.add_argument("--swing_time", type=float, help="T after the reset [s] (default 2.0)")
-    p.add_argument("--tail", type=float, help="recorded after T [s] (default 0.25)")
-    p.add_argument("--pre", type=float, help="Fig. 3D window before T [s] (default 0.5)")
-    p.add_argument("--value_envs", type=int, help="envs of the Fig. 7C rollouts (default 512)")
-    p.add_argument("--value_steps", type=int, help="steps of the Fig. 7C rollouts (default: one episode)")
-    p.add_argument("--value_samples", type=int, help="trajectories drawn in Fig. 7C (default 6)")
-    p.add_argument("--torch_compile", choices=("never", "auto"), help="env stages (default never: no compile "
+    add_flag(p, "--scenarios", default=",".join(FIGURES), help=f"comma list of figures (default all: {FIGURES})")
+    add_flag(p, "--trials_per_cell", type=int, help="grid trials per cell, at least (default 100; paper 1650)")
+    add_flag(p, "--cell", type=float, help="grid spacing [m] (default 0.5)")
+    add_flag(p, "--grid_x", help="LOW:HIGH cell centres along x [m] (default -3:3; write --grid_x=-3:3)")
+    add_flag(p, "--grid_y", help="LOW:HIGH cell centres along y [m] (default -2.5:2.5; write --grid_y=-2.5:2.5)")
+    add_flag(p, "--swing_height", type=float, help="grid swing height above the nominal base [m] (default 1.25)")
+    add_flag(p, "--sweep_height", type=float, help="Fig. 3C target height above the base [m] (default 1.3)")
+    add_flag(p, "--speeds", help="Fig. 3C commanded speeds, START:STOP:STEP or a list (default 2:19:1)")
+    add_flag(p, "--sweep_trials", type=int, help="trials per commanded speed (default: one round shared)")
+    add_flag(p, "--swing_time", type=float, help="T after the reset [s] (default 2.0)")
+    add_flag(p, "--tail", type=float, help="recorded after T [s] (default 0.25)")
+    add_flag(p, "--pre", type=float, help="Fig. 3D window before T [s] (default 0.5)")
+    add_flag(p, "--value_envs", type=int, help="envs of the Fig. 7C rollouts (default 512)")
+    add_flag(p, "--value_steps", type=int, help="steps of the Fig. 7C rollouts (default: one episode)")
+    add_flag(p, "--value_samples", type=int, help="trajectories drawn in Fig. 7C (default 6)")
+    add_flag(p, "--torch_compile", choices=("never", "auto"), help="env stages (default never: no compile "
                                                                       "per env build)")
-    p.add_argument("--pool_trajectories", type=int, help="size of the envs' own trajectory pools (tests)")
-    p.add_argument("--no_progress", action="store_true", help="no progress bar")
+    add_flag(p, "--pool_trajectories", type=int, help="size of the envs' own trajectory pools (tests)")
+    add_flag(p, "--no_progress", action="store_true", help="no progress bar")
     return p
 
 

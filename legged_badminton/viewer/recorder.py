@@ -20,6 +20,7 @@ import rerun as rr
 import torch
 
 from legged_badminton.errors import ConfigError
+from legged_badminton.utils.cli import add_flag
 from legged_badminton.viewer import palette
 from legged_badminton.viewer.blueprint import playback_blueprint
 from legged_badminton.viewer.draw import DebugDraw, as_numpy
@@ -148,8 +149,8 @@ def open_recorder(env, viewer: str, rrd: Path | None, env_ids: list[int], live: 
 
 def add_viewer_args(parser) -> None:
     """play.py's playback flags."""
-    parser.add_argument("--viewer", choices=("rerun", "null"), default="rerun",
+    add_flag(parser, "--viewer", choices=("rerun", "null"), default="rerun",
                         help="rerun: write <run>/play.rrd (default); null: record nothing")
-    parser.add_argument("--live", action="store_true", help="also stream to a spawned rerun viewer")
-    parser.add_argument("--record_envs", type=int, default=1,
+    add_flag(parser, "--live", action="store_true", help="also stream to a spawned rerun viewer")
+    add_flag(parser, "--record_envs", type=int, default=1,
                         help="envs drawn (0..N-1; default 1: env 0 in its court)")
