@@ -105,7 +105,11 @@ def main():
     add_flag(p, "--steps", type=int, default=200)
     add_flag(p, "--device", default="cuda:0" if torch.cuda.is_available() else "cpu")
     add_flag(p, "--json", help="write results here")
+    add_flag(p, "--verbose", action="store_true", help="Warp's per-module load lines")
     args = p.parse_args()
+    from legged_badminton.utils.progress import configure_warp_output
+
+    configure_warp_output(args.verbose)
     from legged_badminton.envs import get_task
 
     spec = get_task(args.task)
