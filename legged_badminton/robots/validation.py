@@ -1,7 +1,7 @@
 """Checks of a robot description against its RobotCfg, run when the robot is loaded.
 
 The env sees ground contacts of the termination and penalized bodies only through probe points on their collision
-primitives (legged_env.LeggedEnv._make_contact_probes: box corners, capsule/cylinder end centres, sphere centres). A
+primitives (``envs/base/robot.py``, make_contact_probes: box corners, capsule/cylinder end centres, sphere centres). A
 body named there that has no such primitive (only a mesh, an ellipsoid, visual geoms or sites) gets no probe: its
 ground contacts would silently never terminate or be penalized. :func:`check_contact_bodies_have_primitives` turns that
 into a ConfigError when the robot loads.
@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import newton
 from legged_badminton.errors import ConfigError
 
-# the shape types the contact probes are built on (legged_env.LeggedEnv._make_contact_probes)
+# the shape types the contact probes are built on (envs/base/robot.py: PROBE_SHAPES)
 PROBE_PRIMITIVES = (newton.GeoType.BOX, newton.GeoType.SPHERE, newton.GeoType.CAPSULE, newton.GeoType.CYLINDER)
 
 

@@ -10,6 +10,9 @@ per-term episode sums in ``extras["episode"]``, constraint costs in ``extras["co
 A task is configuration, not a subclass: its command terms (``cfg.commands``: what the robot is told, e.g. swing
 targets and shuttles; ``envs/base/commands.py``), observation, reward and constraint terms. Terms read commands through
 ``env.command(name)``.
+
+Construction is host work in small modules beside this one: the robot of one world (``robot.py``), the terrain
+(``terrain.py``), the worlds on it (``scene.py``).
 """
 
 from __future__ import annotations
@@ -23,33 +26,17 @@ import warp as wp
 from tensordict import TensorDict
 
 import newton
-from legged_badminton.actuators import ActuatorModel, resolve_actuators
-from legged_badminton.assets import robot_path
+from legged_badminton.actuators import ActuatorModel
 from legged_badminton.envs.base import mdp
 from legged_badminton.envs.base.commands import CommandManager
 from legged_badminton.envs.base.config import EnvCfg
+from legged_badminton.envs.base.robot import as_slice, bodies_matching, load_robot
+from legged_badminton.envs.base.scene import build_worlds, grid_origins, terrain_size
+from legged_badminton.envs.base.terrain import bilinear_height, make_terrain_heights
 from legged_badminton.errors import ConfigError
-from legged_badminton.utils.joints import resolve_joint_values
 from legged_badminton.utils.math import quat_from_yaw, quat_mul, quat_rotate, quat_rotate_inv
 from legged_badminton.utils.random import Uniforms
 from legged_badminton.utils.stats import StatBatch, StepStats
-
-
-
-def make_terrain_heights(cfg, size: float, rng: np.random.Generator) -> np.ndarray:
-    """Smooth random bumps with exactly ``max_height_diff`` between the lowest and the highest point."""
-    n = int(round(size / cfg.resolution)) + 1
-    h = rng.standard_normal((n, n))
-    # separable Gaussian blur (wavelength in grid cells) gives bumps a foot can step on, not single-cell spikes
-    sigma = max(cfg.bump_wavelength / cfg.resolution / 2.0, 0.5)
-    k = np.arange(-int(3 * sigma), int(3 * sigma) + 1)
-    ker = np.exp(-0.5 * (k / sigma) ** 2)
-    ker /= ker.sum()
-    h = np.apply_along_axis(lambda r: np.convolve(r, ker, mode="same"), 0, h)
-    h = np.apply_along_axis(lambda r: np.convolve(r, ker, mode="same"), 1, h)
-    span = h.max() - h.min()
-    h = (h - h.min()) / span * cfg.max_height_diff if span > 0 and cfg.max_height_diff > 0 else np.zeros_like(h)
-    return h.astype(np.float32)
 
 
 class LeggedEnv:
@@ -78,197 +65,43 @@ class LeggedEnv:
 
     # ------------------------------------------------------------------------------------------------ building
     def _build_model(self) -> None:
+        """The robot of one world (``robot.py``), the terrain (``terrain.py``) and N worlds of the robot on it
+        (``scene.py``): ``self.model``, and the robot's names, indices and per-joint values as attributes."""
         cfg = self.cfg
-        robot = newton.ModelBuilder()
-        newton.solvers.SolverMuJoCo.register_custom_attributes(robot)
-        robot.add_mjcf(str(robot_path(cfg.robot.asset)), enable_self_collisions=False, collapse_fixed_joints=True)
-        short = [lbl.rsplit("/", 1)[-1] for lbl in robot.joint_label]
-        types = list(robot.joint_type)
-        free = [i for i, t in enumerate(types) if t == newton.JointType.FREE]
-        self.has_floating_base = bool(free)
-        actuated = [i for i, t in enumerate(types) if t in (newton.JointType.REVOLUTE, newton.JointType.PRISMATIC)]
-        self.joint_names = [short[i] for i in actuated]
+        robot = load_robot(cfg.robot)
+        self.has_floating_base = robot.has_floating_base
+        self.joint_names = robot.joint_names
         self.num_actions = len(self.joint_names)
-        self.coords_per_world = robot.joint_coord_count
-        self.dofs_per_world = robot.joint_dof_count
-        self.bodies_per_world = robot.body_count
-        self._q_index = [robot.joint_q_start[i] for i in actuated]
-        self._qd_index = [robot.joint_qd_start[i] for i in actuated]
-        self.body_names = [lbl.rsplit("/", 1)[-1] for lbl in robot.body_label]
-        # parent body of every body (-1: world), for drawing the kinematic tree
-        self.body_parent = [-1] * robot.body_count
-        for j in range(robot.joint_count):
-            if robot.joint_child[j] >= 0:
-                self.body_parent[robot.joint_child[j]] = robot.joint_parent[j]
-        self.base_body = self._body_index(cfg.robot.base_body, "robot.base_body")
-        # default joint configuration (every joint must exist; unmatched joints default to 0)
-        self.default_joint_pos_np = np.array(
-            resolve_joint_values(cfg.robot.default_joint_pos, self.joint_names, "robot.default_joint_pos", default=0.0))
-        groups = cfg.robot.actuators
-        if cfg.robot.actuator_override is not None:  # identified parameters (sysid diagnose --export-config)
-            from legged_badminton.actuators.overrides import apply_actuator_override, load_actuator_override
+        self.coords_per_world, self.dofs_per_world = robot.coords_per_world, robot.dofs_per_world
+        self.bodies_per_world = robot.bodies_per_world
+        self._q_index, self._qd_index = robot.q_index, robot.qd_index
+        self.body_names, self.body_parent, self.base_body = robot.body_names, robot.body_parent, robot.base_body
+        self.default_joint_pos_np = robot.default_joint_pos
+        self.actuator_groups, self.actuators_resolved = robot.actuator_groups, robot.actuators_resolved
+        self.action_scale_np, self.reset_noise_np = robot.action_scale, robot.reset_noise
+        self.soft_limits_np = robot.soft_limits
+        self._sites, self.site_names = robot.sites, robot.site_names
+        self._contact_probes = robot.contact_probes
+        self.terrain_collision_shapes = robot.terrain_collision_shapes  # None: every robot shape touches the terrain
+        self._robot_shape_count = robot.shape_count
 
-            groups = apply_actuator_override(groups, load_actuator_override(cfg.robot.actuator_override))
-        self.actuator_groups = groups
-        self.actuators_resolved = resolve_actuators(groups, self.joint_names)
-        self.action_scale_np = np.array(resolve_joint_values(cfg.robot.action_scale, self.joint_names, "robot.action_scale"))
-        self.reset_noise_np = np.array(
-            resolve_joint_values(cfg.robot.reset_joint_pos_noise, self.joint_names, "robot.reset_joint_pos_noise"))
-        lower = np.array([robot.joint_limit_lower[d] for d in self._qd_index])
-        upper = np.array([robot.joint_limit_upper[d] for d in self._qd_index])
-        mid, half = (lower + upper) / 2, (upper - lower) / 2 * cfg.robot.soft_joint_pos_limit
-        self.soft_limits_np = np.stack([mid - half, mid + half], axis=1)
-        for i, q in zip(self._q_index, self.default_joint_pos_np):
-            robot.joint_q[i] = float(q)
-        # sites (sweet spot, camera): shape index within a world -> (body, local transform)
-        shape_names = [lbl.rsplit("/", 1)[-1] for lbl in robot.shape_label]
-        self._sites = {}
-        self.site_names = []
-        for key, name in (("ee", cfg.robot.ee_site), ("camera", cfg.robot.camera_site)):
-            if name is None:
-                continue
-            if name not in shape_names:
-                raise ConfigError(f"robot.{key}_site: site {name!r} not in {cfg.robot.asset}; sites/shapes: {shape_names}")
-            s = shape_names.index(name)
-            self._sites[key] = (robot.shape_body[s], np.array(robot.shape_transform[s], dtype=np.float32))
-            self.site_names.append(key)
-        self._term_bodies = self._bodies_matching(cfg.robot.termination_contact_bodies, "robot.termination_contact_bodies")
-        self._pen_bodies = self._bodies_matching(cfg.robot.penalized_contact_bodies, "robot.penalized_contact_bodies")
-        self._contact_probes = self._make_contact_probes(robot)
-        self._terrain_group = self._assign_terrain_collision(robot)
-
-        # scene: env origins on a grid, uneven floor shared by all worlds (a static global shape)
-        side = int(math.ceil(math.sqrt(self.num_envs)))
-        sp = cfg.terrain.env_spacing
-        ij = np.stack(np.meshgrid(np.arange(side), np.arange(side), indexing="ij"), -1).reshape(-1, 2)[: self.num_envs]
-        origins = np.zeros((self.num_envs, 3), dtype=np.float32)
-        origins[:, :2] = (ij - (side - 1) / 2.0) * sp
-        need = 2 * (float(np.abs(origins[:, :2]).max()) + 3.0)  # 3 m margin around the outermost envs
-        size = need if cfg.terrain.size is None else cfg.terrain.size
-        if size < need:
-            raise ConfigError(f"terrain.size: {size} m is too small for {self.num_envs} envs at spacing {sp} m "
-                              f"(need >= {need:.1f} m, or leave it None for automatic)")
-        half_size = size / 2
+        origins = grid_origins(self.num_envs, cfg.terrain.env_spacing)
+        size = terrain_size(cfg, origins)
         heights = make_terrain_heights(cfg.terrain, size, np.random.default_rng(cfg.terrain.seed))
         self._terrain_np = heights
         self._terrain_res = size / (heights.shape[0] - 1)
-        self._terrain_half = half_size
-        origins[:, 2] = self._terrain_height_np(origins[:, 0], origins[:, 1])
+        self._terrain_half = size / 2
+        origins[:, 2] = self.terrain_height(torch.as_tensor(np.stack([origins[:, 0], origins[:, 1]], -1))).numpy()
         self.env_origins_np = origins
-
-        scene = newton.ModelBuilder()
-        newton.solvers.SolverMuJoCo.register_custom_attributes(scene)
-        # one batched pass (much faster than add_world per env for thousands of envs)
-        scene.replicate(robot, self.num_envs,
-                        xforms=[wp.transform(wp.vec3(*origins[i, :2], 0.0), wp.quat_identity()) for i in range(self.num_envs)])
-        mu_ground = cfg.terrain.friction
-        if cfg.domain_rand.friction_range is not None:
-            # MuJoCo takes the max of the two geoms' friction: keep the floor at the range's low end so the
-            # randomized robot friction decides the contact
-            mu_ground = min(mu_ground, cfg.domain_rand.friction_range[0])
-        shape_cfg = newton.ModelBuilder.ShapeConfig(mu=mu_ground)
-        if self._terrain_group is not None:
-            shape_cfg.collision_group = self._terrain_group
-        n = heights.shape[0]
-        if cfg.terrain.max_height_diff > 0:
-            hf = newton.Heightfield(data=heights, nrow=n, ncol=n, hx=half_size, hy=half_size,
-                                    min_z=0.0, max_z=float(cfg.terrain.max_height_diff))
-            scene.add_shape_heightfield(heightfield=hf, cfg=shape_cfg, label="terrain")
-        else:
-            scene.add_ground_plane(cfg=shape_cfg)
-        self.model = scene.finalize(device=self.device)
-        self._robot_shape_count = robot.shape_count
-
-    TERRAIN_GROUP = 2  # Newton collision group shared by the terrain and the robot shapes allowed to touch it
-
-    def _assign_terrain_collision(self, robot) -> int | None:
-        """Put the collision shapes of ``robot.terrain_collision_bodies`` / ``terrain_collision_shapes`` in the
-        terrain's collision group and the other robot shapes in group 1 (positive groups collide only within
-        themselves, so those never touch the terrain). Returns the terrain's group, or None when every shape
-        collides (the builder's defaults)."""
-        body_pats, shape_pats = self.cfg.robot.terrain_collision_bodies, self.cfg.robot.terrain_collision_shapes
-        if body_pats is None and shape_pats is None:
-            return None
-        bodies = set(self._bodies_matching(body_pats or [], "robot.terrain_collision_bodies"))
-        names = [lbl.rsplit("/", 1)[-1] for lbl in robot.shape_label]
-        colliding = [s for s in range(robot.shape_count)
-                     if robot.shape_collision_group[s] != 0 and robot.shape_flags[s] & newton.ShapeFlags.COLLIDE_SHAPES]
-        for p in shape_pats or []:
-            if not any(re.fullmatch(p, names[s]) for s in colliding):
-                raise ConfigError(f"robot.terrain_collision_shapes: pattern {p!r} names no collision shape; "
-                                  f"shapes: {[names[s] for s in colliding]}")
-        self.terrain_collision_shapes = []
-        for s in colliding:
-            if robot.shape_body[s] in bodies or any(re.fullmatch(p, names[s]) for p in shape_pats or []):
-                robot.shape_collision_group[s] = self.TERRAIN_GROUP
-                self.terrain_collision_shapes.append(names[s])
-            else:
-                robot.shape_collision_group[s] = 1
-        return self.TERRAIN_GROUP
-
-    def _body_index(self, name: str, field: str) -> int:
-        if name not in self.body_names:
-            raise ConfigError(f"{field}: body {name!r} not in the robot; bodies: {self.body_names}")
-        return self.body_names.index(name)
+        self.model = build_worlds(cfg, robot.builder, origins, heights, size, robot.terrain_group, self.device)
 
     def body_indices(self, patterns: tuple[str, ...], field: str) -> slice | list[int]:
         """Indices of the bodies matching name patterns (cached; a slice where contiguous), for terms."""
         cache = self.__dict__.setdefault("_body_index_cache", {})
         if patterns not in cache:
-            idx = self._bodies_matching(patterns, field)
-            cache[patterns] = _as_slice(idx) or idx
+            idx = bodies_matching(self.body_names, patterns, field)
+            cache[patterns] = as_slice(idx) or idx
         return cache[patterns]
-
-    def _bodies_matching(self, patterns, field) -> list[int]:
-        out = []
-        for p in patterns:
-            hits = [i for i, b in enumerate(self.body_names) if re.fullmatch(p, b)]
-            if not hits:
-                raise ConfigError(f"{field}: pattern {p!r} names no body; bodies: {self.body_names}")
-            out += hits
-        return sorted(set(out))
-
-    def _make_contact_probes(self, robot) -> dict[str, tuple[list[int], np.ndarray]]:
-        """Points on the collision primitives of the watched bodies (box corners, capsule ends and bottoms).
-
-        Contact with the floor is the event "a probe point is below the local terrain height"; for boxes and
-        capsules resting on a floor this is exact at the corners/ends, and it needs no contact-force readback.
-        """
-        probes: dict[str, tuple[list[int], np.ndarray]] = {}
-        for key, bodies in (("termination", self._term_bodies), ("penalized", self._pen_bodies)):
-            idx, pts = [], []
-            bare = [b for b in bodies if not any(
-                robot.shape_body[s] == b and robot.shape_type[s] in _PROBE_SHAPES
-                and robot.shape_flags[s] & int(newton.ShapeFlags.COLLIDE_SHAPES) for s in range(robot.shape_count))]
-            if bare:
-                raise ConfigError(f"robot.{key}_contact_bodies: body {self.body_names[bare[0]]!r} has no primitive "
-                                  f"collision shape (box, sphere, capsule, cylinder), so its ground contact cannot be "
-                                  f"seen")
-            for s in range(robot.shape_count):
-                b = robot.shape_body[s]
-                if b not in bodies or robot.shape_type[s] not in _PROBE_SHAPES:
-                    continue
-                if not (robot.shape_flags[s] & int(newton.ShapeFlags.COLLIDE_SHAPES)):
-                    continue
-                tf = robot.shape_transform[s]
-                p, q = np.array(tf[:3]), np.array(tf[3:])
-                sc = np.array(robot.shape_scale[s])
-                t = robot.shape_type[s]
-                if t == newton.GeoType.BOX:
-                    local = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * sc
-                elif t == newton.GeoType.SPHERE:
-                    local = np.array([[0, 0, 0.0]])  # centre; radius handled as margin below
-                else:  # capsule/cylinder along z: the two end centres
-                    local = np.array([[0, 0, -sc[1]], [0, 0, sc[1]]])
-                rot = _quat_to_mat_np(q)
-                for lp in local:
-                    idx.append(b)
-                    pts.append(p + rot @ lp)
-            probes[key] = (idx, np.array(pts, dtype=np.float32).reshape(-1, 3))
-        return probes
-
-    def _terrain_height_np(self, x, y):
-        return self.terrain_height(torch.as_tensor(np.stack([x, y], -1))).numpy()
 
     def _build_buffers(self) -> None:
         dev, n, a = self.device, self.num_envs, self.num_actions
@@ -287,7 +120,7 @@ class LeggedEnv:
         self.q_index = torch.as_tensor(self._q_index, device=dev)
         self.qd_index = torch.as_tensor(self._qd_index, device=dev)
         # actuated coordinates as a slice where they are contiguous (a view: no gather per step)
-        self._q_sel, self._qd_sel = _as_slice(self._q_index) or self.q_index, _as_slice(self._qd_index) or self.qd_index
+        self._q_sel, self._qd_sel = as_slice(self._q_index) or self.q_index, as_slice(self._qd_index) or self.qd_index
         self.reset_noise = torch.as_tensor(self.reset_noise_np, **f32)
         self._init_offset = torch.tensor([0.0, 0.0, self.cfg.robot.init_height], **f32)
         self._quat_identity = torch.tensor([0.0, 0.0, 0.0, 1.0], **f32)
@@ -591,17 +424,9 @@ class LeggedEnv:
 
     def terrain_height(self, xy: torch.Tensor) -> torch.Tensor:
         """Bilinear terrain height at world (x, y) (rows along y, columns along x, as MuJoCo's hfield)."""
+        # before the buffers exist (the env origins at construction) the host grid serves
         terrain = self._terrain if hasattr(self, "_terrain") else torch.as_tensor(self._terrain_np)
-        terrain = terrain.to(xy.device)
-        n = terrain.shape[0]
-        # nan_to_num: a diverged world's NaN position must not become an out-of-range index
-        u = torch.nan_to_num((xy[..., 0] + self._terrain_half) / self._terrain_res).clamp(0, n - 1.001)
-        v = torch.nan_to_num((xy[..., 1] + self._terrain_half) / self._terrain_res).clamp(0, n - 1.001)
-        c0, r0 = u.floor().long(), v.floor().long()
-        fu, fv = u - c0, v - r0
-        h00, h01 = terrain[r0, c0], terrain[r0, c0 + 1]
-        h10, h11 = terrain[r0 + 1, c0], terrain[r0 + 1, c0 + 1]
-        return (h00 * (1 - fu) + h01 * fu) * (1 - fv) + (h10 * (1 - fu) + h11 * fu) * fv
+        return bilinear_height(terrain.to(xy.device), self._terrain_half, self._terrain_res, xy)
 
     def probe_contacts(self, key: str, margin: float = 0.01) -> torch.Tensor:
         """Per env: number of probe points of the watched bodies at or below the floor (+margin)."""
@@ -735,21 +560,3 @@ class LeggedEnv:
     def close(self) -> None:
         pass
 
-
-_PROBE_SHAPES = (newton.GeoType.BOX, newton.GeoType.CAPSULE, newton.GeoType.CYLINDER, newton.GeoType.SPHERE)
-
-
-def _as_slice(idx: list[int]) -> slice | None:
-    """``slice(a, b)`` when ``idx`` is ``a, a+1, ..., b-1``, else None."""
-    if idx and list(idx) == list(range(idx[0], idx[0] + len(idx))):
-        return slice(idx[0], idx[0] + len(idx))
-    return None
-
-
-def _quat_to_mat_np(q) -> np.ndarray:
-    x, y, z, w = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
