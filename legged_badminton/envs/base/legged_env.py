@@ -12,13 +12,12 @@ targets and shuttles; ``envs/base/commands.py``), observation, reward and constr
 ``env.command(name)``.
 
 Construction is host work in small modules beside this one: the robot of one world (``robot.py``), the terrain
-(``terrain.py``), the worlds on it (``scene.py``).
+(``terrain.py``), the worlds on it (``scene.py``), the per-world domain randomization (``domain_rand.py``).
 """
 
 from __future__ import annotations
 
 import math
-import re
 
 import numpy as np
 import torch
@@ -27,7 +26,7 @@ from tensordict import TensorDict
 
 import newton
 from legged_badminton.actuators import ActuatorModel
-from legged_badminton.envs.base import mdp
+from legged_badminton.envs.base import domain_rand, mdp
 from legged_badminton.envs.base.commands import CommandManager
 from legged_badminton.envs.base.config import EnvCfg
 from legged_badminton.envs.base.robot import as_slice, bodies_matching, load_robot
@@ -156,60 +155,25 @@ class LeggedEnv:
         self._refresh()
 
     def _randomize_model(self) -> None:
-        """Domain randomization written into the model once (per world): robot friction, added base mass."""
+        """Domain randomization written into the model once per world (``domain_rand.py``): robot friction, added
+        base mass, actuator dynamics (friction, damping, armature into Newton's joint fields; PD gains into the
+        actuator kernel). ``actuator_rand_params`` (N, k) holds the drawn actuator scales, for the critic."""
         dr, n = self.cfg.domain_rand, self.num_envs
         self.friction_coeffs = torch.ones(n, device=self.device)
         self.added_base_mass = torch.zeros(n, device=self.device)
         if dr.friction_range is not None:
-            lo, hi = dr.friction_range
-            mu = self._np_rng.uniform(lo, hi, n).astype(np.float32)
-            arr = self.model.shape_material_mu.numpy()
-            robot_shapes = arr[: n * self._robot_shape_count].reshape(n, self._robot_shape_count)
-            robot_shapes[:] = mu[:, None]
-            arr[: n * self._robot_shape_count] = robot_shapes.reshape(-1)
-            self.model.shape_material_mu.assign(arr)
+            mu = domain_rand.randomize_friction(self.model, self._np_rng, dr.friction_range, n,
+                                                self._robot_shape_count)
             self.friction_coeffs = torch.as_tensor(mu, device=self.device)
         if dr.added_base_mass_range is not None:
-            lo, hi = dr.added_base_mass_range
-            dm = self._np_rng.uniform(lo, hi, n).astype(np.float32)
-            mass = self.model.body_mass.numpy().reshape(n, self.bodies_per_world)
-            inertia = self.model.body_inertia.numpy().reshape(n, self.bodies_per_world, 3, 3)
-            scale = (mass[:, self.base_body] + dm) / mass[:, self.base_body]
-            inertia[:, self.base_body] *= scale[:, None, None]  # same shape, heavier: inertia scales with mass
-            mass[:, self.base_body] += dm
-            self.model.body_mass.assign(mass.reshape(-1))
-            self.model.body_inertia.assign(inertia.reshape(-1, 3, 3))
-            self.model.body_inv_mass.assign((1.0 / mass).reshape(-1))
-            self.model.body_inv_inertia.assign(np.linalg.inv(inertia).reshape(-1, 3, 3).astype(np.float32))
+            dm = domain_rand.add_base_mass(self.model, self._np_rng, dr.added_base_mass_range, n,
+                                           self.bodies_per_world, self.base_body)
             self.added_base_mass = torch.as_tensor(dm, device=self.device)
-        self._randomize_actuators()
-
-    def _randomize_actuators(self) -> None:
-        """Per-world, per-joint scales of the configured actuator groups' dynamics (friction, damping, armature into
-        Newton's joint fields; PD gains into the actuator kernel). ``actuator_rand_params`` (N, k) holds the drawn
-        scales of the randomized (quantity, joint) pairs, for the critic (1 where nothing is drawn: none)."""
-        from legged_badminton.envs.base.config import ActuatorRandCfg
-
-        n, a = self.num_envs, self.num_actions
-        scales = {q: np.ones((n, a)) for q in ActuatorRandCfg.QUANTITIES}
-        drawn = []
-        for gname, rcfg in self.cfg.domain_rand.actuators.items():
-            if gname not in self.actuator_groups:
-                raise ConfigError(f"env.domain_rand.actuators: {gname!r} is not an actuator group; groups: "
-                                  f"{list(self.actuator_groups)}")
-            pats = self.actuator_groups[gname].joint_names
-            cols = [i for i, j in enumerate(self.joint_names) if any(re.fullmatch(p, j) for p in pats)]
-            for q in ActuatorRandCfg.QUANTITIES:
-                rng_q = getattr(rcfg, q)
-                if rng_q is None:
-                    continue
-                draw = self._np_rng.uniform(rng_q[0], rng_q[1], (n, len(cols)))
-                scales[q][:, cols] = draw
-                drawn.append(draw)
-        self.actuator.write_joint_properties(self.model, {q: scales[q] for q in ("friction", "joint_damping", "armature")})
+        scales, drawn = domain_rand.draw_actuator_scales(dr, self.actuator_groups, self.joint_names, self._np_rng, n)
+        self.actuator.write_joint_properties(self.model,
+                                             {q: scales[q] for q in ("friction", "joint_damping", "armature")})
         self.actuator.set_gain_scales(scales["stiffness"], scales["damping"])
-        self.actuator_rand_params = torch.as_tensor(
-            np.concatenate(drawn, axis=1) if drawn else np.zeros((n, 0)), dtype=torch.float32, device=self.device)
+        self.actuator_rand_params = torch.as_tensor(drawn, dtype=torch.float32, device=self.device)
 
     def _build_managers(self) -> None:
         self.reward_terms = {k: t for k, t in self.cfg.rewards.items() if t.weight != 0.0}
@@ -354,7 +318,7 @@ class LeggedEnv:
         self._refresh()
         push_u = rng.take(2)  # taken every step: the block's layout must not depend on the push schedule
         if push:
-            self._push_robots(push_u)
+            domain_rand.push_robots(self.joint_qd_all, push_u, self.cfg.domain_rand.max_push_vel_xy)
         self.command_manager.update(rng)
         self._check_termination()
         self._compute_rewards()
@@ -439,14 +403,7 @@ class LeggedEnv:
         return below.float().sum(dim=1)
 
     def _push_due(self) -> bool:
-        dr = self.cfg.domain_rand
-        if dr.push_interval_s is None or not self.has_floating_base:
-            return False
-        return self.common_step_counter % max(int(round(dr.push_interval_s / self.dt)), 1) == 0
-
-    def _push_robots(self, u: torch.Tensor) -> None:
-        """A random base velocity change in the horizontal plane, every env at once (``u``: (n, 2) U[0, 1))."""
-        self.joint_qd_all[:, 0:2] += (u * 2 - 1) * self.cfg.domain_rand.max_push_vel_xy
+        return domain_rand.push_due(self.cfg.domain_rand, self.has_floating_base, self.common_step_counter, self.dt)
 
     def _check_termination(self) -> None:
         self.diverged = self._diverged()
