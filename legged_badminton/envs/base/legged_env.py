@@ -17,6 +17,7 @@ Construction is host work in small modules beside this one: the robot of one wor
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numpy as np
@@ -188,9 +189,10 @@ class LeggedEnv:
 
     def _build_solver(self) -> None:
         s = self.cfg.sim
+        is_cuda = wp.get_device(self.device).is_cuda
         # Torch and Warp use different CUDA streams: order them explicitly around every batch of Warp work.
         self._streams = None
-        if wp.get_device(self.device).is_cuda:
+        if is_cuda:
             self._streams = (wp.stream_from_torch(torch.cuda.current_stream(self.device)), wp.get_stream(self.device))
         self.solver = newton.solvers.SolverMuJoCo(
             self.model, solver=s.solver, integrator=s.integrator, cone=s.cone, iterations=s.iterations,
@@ -201,7 +203,6 @@ class LeggedEnv:
         # follows puts the state back, so graph and eager stepping start from identical solver data
         with self._warp_section():
             self._simulate()
-        is_cuda = wp.get_device(self.device).is_cuda
         if s.graph_capture == "always" or (s.graph_capture == "cuda" and is_cuda):
             with self._warp_section():
                 with wp.ScopedCapture(device=self.device) as capture:
@@ -223,21 +224,16 @@ class LeggedEnv:
             stages = tuple(torch.compile(f, dynamic=False, backend=self.cfg.torch_compile_backend) for f in stages)
         self._stage_pre, self._stage_post_physics, self._stage_after_reset = stages
 
+    @contextlib.contextmanager
     def _warp_section(self):
         """Context: Warp work ordered after pending torch work, and torch work after it."""
-        env = self
-
-        class _Section:
-            def __enter__(self):
-                if env._streams is not None:
-                    env._streams[1].wait_stream(env._streams[0])
-
-            def __exit__(self, *exc):
-                if env._streams is not None:
-                    env._streams[0].wait_stream(env._streams[1])
-                return False
-
-        return _Section()
+        if self._streams is not None:
+            self._streams[1].wait_stream(self._streams[0])
+        try:
+            yield
+        finally:
+            if self._streams is not None:
+                self._streams[0].wait_stream(self._streams[1])
 
     # ------------------------------------------------------------------------------------------------ physics
     def _simulate(self) -> None:
