@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Sequence
+from dataclasses import dataclass
 from itertools import chain
 
 import torch
@@ -44,6 +45,23 @@ from legged_badminton.algorithms.cost_storage import CostRolloutStorage
 from legged_badminton.errors import ConfigError, InputError
 
 KAPPA_SCHEDULES = ("constant", "exponential", "linear", "adaptive")
+
+
+@dataclass
+class _MiniBatchLosses:
+    """The loss terms of one mini-batch: ``total`` is minimized, the scalars are logged, ``loss_c`` (K,) too."""
+
+    total: torch.Tensor
+    surrogate: torch.Tensor
+    value: torch.Tensor
+    cost_value: torch.Tensor
+    cost_penalty: torch.Tensor
+    entropy: torch.Tensor  # mean over the mini-batch
+    loss_c: torch.Tensor
+
+    def logged(self) -> dict[str, torch.Tensor]:
+        return {"value": self.value, "surrogate": self.surrogate, "entropy": self.entropy,
+                "cost_value": self.cost_value, "cost_penalty": self.cost_penalty}
 
 
 class NP3O(PPO):
@@ -285,67 +303,20 @@ class NP3O(PPO):
         return loss / (1.0 + self.kappa.sum()) if self.normalize_policy_loss else loss
 
     def update(self) -> dict[str, float]:
-        k = self.num_constraints
         sums = {"value": 0.0, "surrogate": 0.0, "entropy": 0.0, "cost_value": 0.0, "cost_penalty": 0.0}
         sums_std = torch.zeros(2, device=self.device)
-        sums_loss_c = torch.zeros(k, device=self.device)
+        sums_loss_c = torch.zeros(self.num_constraints, device=self.device)
         num_batches = 0
-
         for batch in self.storage.mini_batch_generator(self.num_mini_batches, self.num_learning_epochs):
-            if self.normalize_advantage_per_mini_batch:
-                with torch.no_grad():
-                    batch.advantages = (batch.advantages - batch.advantages.mean()) / (batch.advantages.std() + 1e-8)
-
-            with torch.amp.autocast(  # type: ignore[attr-defined]
-                device_type=torch.device(self.device).type, enabled=self.use_mixed_precision, dtype=torch.bfloat16
-            ):
-                self.actor(batch.observations, stochastic_output=True)
-                actions_log_prob = self.actor.get_output_log_prob(batch.actions)
-                values = self.critic(batch.observations)
-                cost_values = self.cost_critic(batch.observations)
-                distribution_params = self.actor.output_distribution_params
-                entropy = self.actor.output_entropy
-
-                if self.desired_kl is not None and self.schedule == "adaptive":
-                    self._adapt_learning_rate(batch.old_distribution_params, distribution_params)
-
-                ratio = torch.exp(actions_log_prob - torch.squeeze(batch.old_actions_log_prob))
-                advantages = torch.squeeze(batch.advantages)
-                surrogate = -advantages * ratio
-                surrogate_clipped = -advantages * torch.clamp(ratio, 1.0 - self.clip_param, 1.0 + self.clip_param)
-                surrogate_loss = torch.max(surrogate, surrogate_clipped).mean()
-
-                value_loss = self._value_loss(values, batch.values, batch.returns)
-                # Cost value loss: mean over samples, summed over constraints (each head has its own target).
-                cost_value_loss = self._value_loss(cost_values, batch.cost_values, batch.cost_returns) * k
-                penalty, loss_c = self.cost_penalty(ratio, batch.cost_advantages)
-
-                loss = (
-                    self.policy_objective(surrogate_loss, penalty)
-                    + self.value_loss_coef * value_loss
-                    + self.cost_value_loss_coef * cost_value_loss
-                    - self.entropy_coef * entropy.mean()
-                )
-
-            self.optimizer.zero_grad()
-            loss.backward()
-            if self.is_multi_gpu:
-                self.reduce_parameters()
-            nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
-            nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
-            nn.utils.clip_grad_norm_(self.cost_critic.parameters(), self.max_grad_norm)
-            self.optimizer.step()
-
-            sums["value"] += value_loss.item()
-            sums["surrogate"] += surrogate_loss.item()
-            sums["entropy"] += entropy.mean().item()
-            sums["cost_value"] += cost_value_loss.item()
-            sums["cost_penalty"] += penalty.item()
+            losses = self._mini_batch_losses(batch)
+            self._gradient_step(losses.total)
+            for key, value in losses.logged().items():
+                sums[key] += value.item()
             with torch.no_grad():
                 # Spread of the state-dependent std across the batch: std over samples of the per-sample mean std.
                 per_sample_std = self.actor.output_std.detach().float().mean(-1)
                 sums_std += torch.stack((per_sample_std.mean(), per_sample_std.std()))
-                sums_loss_c += loss_c.detach().float()
+                sums_loss_c += losses.loss_c.detach().float()
             num_batches += 1
 
         obs = self.storage.observations.flatten(0, 1)
@@ -364,6 +335,56 @@ class NP3O(PPO):
         self.num_updates += 1
         self.storage.clear()
         return loss_dict
+
+    def _mini_batch_losses(self, batch) -> _MiniBatchLosses:
+        """The loss terms of one mini-batch (and the KL-adaptive learning rate step, which needs its forward pass)."""
+        k = self.num_constraints
+        if self.normalize_advantage_per_mini_batch:
+            with torch.no_grad():
+                batch.advantages = (batch.advantages - batch.advantages.mean()) / (batch.advantages.std() + 1e-8)
+
+        with torch.amp.autocast(  # type: ignore[attr-defined]
+            device_type=torch.device(self.device).type, enabled=self.use_mixed_precision, dtype=torch.bfloat16
+        ):
+            self.actor(batch.observations, stochastic_output=True)
+            actions_log_prob = self.actor.get_output_log_prob(batch.actions)
+            values = self.critic(batch.observations)
+            cost_values = self.cost_critic(batch.observations)
+            distribution_params = self.actor.output_distribution_params
+            entropy = self.actor.output_entropy
+
+            if self.desired_kl is not None and self.schedule == "adaptive":
+                self._adapt_learning_rate(batch.old_distribution_params, distribution_params)
+
+            ratio = torch.exp(actions_log_prob - torch.squeeze(batch.old_actions_log_prob))
+            advantages = torch.squeeze(batch.advantages)
+            surrogate = -advantages * ratio
+            surrogate_clipped = -advantages * torch.clamp(ratio, 1.0 - self.clip_param, 1.0 + self.clip_param)
+            surrogate_loss = torch.max(surrogate, surrogate_clipped).mean()
+
+            value_loss = self._value_loss(values, batch.values, batch.returns)
+            # Cost value loss: mean over samples, summed over constraints (each head has its own target).
+            cost_value_loss = self._value_loss(cost_values, batch.cost_values, batch.cost_returns) * k
+            penalty, loss_c = self.cost_penalty(ratio, batch.cost_advantages)
+
+            total = (
+                self.policy_objective(surrogate_loss, penalty)
+                + self.value_loss_coef * value_loss
+                + self.cost_value_loss_coef * cost_value_loss
+                - self.entropy_coef * entropy.mean()
+            )
+        return _MiniBatchLosses(total, surrogate_loss, value_loss, cost_value_loss, penalty, entropy.mean(), loss_c)
+
+    def _gradient_step(self, loss: torch.Tensor) -> None:
+        """Backward, gradient all-reduce across ranks, per-network norm clipping, optimizer step."""
+        self.optimizer.zero_grad()
+        loss.backward()
+        if self.is_multi_gpu:
+            self.reduce_parameters()
+        nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
+        nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
+        nn.utils.clip_grad_norm_(self.cost_critic.parameters(), self.max_grad_norm)
+        self.optimizer.step()
 
     def _value_loss(self, values: torch.Tensor, old_values: torch.Tensor, returns: torch.Tensor) -> torch.Tensor:
         if self.use_clipped_value_loss:
