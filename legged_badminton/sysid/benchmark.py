@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from legged_badminton.errors import InputError
+from legged_badminton.sysid.errors import CaseSetError
+from legged_badminton.sysid.outputs import check_dir, check_file, write_file
 from legged_badminton.sysid import diagnose as dg
 from legged_badminton.sysid import recording, report
 from legged_badminton.sysid.sim import nominal_model, robot_spec
@@ -39,11 +40,29 @@ def _param_errors(sel: list, truth: list, names) -> tuple[list[float], list[bool
     return errs, cover
 
 
-def run(case_dir: str | Path, nominal: str = "ideal", log=print) -> dict:
+def check_case_set(case_dir: str | Path) -> list[Path]:
+    """The cases of a ``conceal`` directory, each with its answer file, and the outputs writable; raises at once
+    (before any diagnosis) otherwise."""
     case_dir = Path(case_dir)
+    if not case_dir.is_dir():
+        raise CaseSetError(f"benchmark {case_dir}: no such directory")
     cases = sorted((case_dir / "cases").glob("*.npz"))
     if not cases:
-        raise InputError(f"{case_dir}: no cases/*.npz (write them with `conceal --cases N --out {case_dir}`)")
+        raise CaseSetError(f"benchmark {case_dir}: no cases/*.npz (write them with `conceal --cases N --out {case_dir}`)")
+    missing = [c.stem for c in cases if not (case_dir / "answers" / f"{c.stem}.json").is_file()]
+    if missing:
+        raise CaseSetError(f"benchmark {case_dir}: no answers/<case>.json for {missing[:5]}"
+                           f"{' ...' if len(missing) > 5 else ''} ({len(missing)} of {len(cases)} cases); "
+                           "the answers folder is written by `conceal` beside cases/")
+    for c in cases:
+        check_dir(case_dir / "reports" / c.stem, "report", what="benchmark report")
+    check_file(case_dir / "benchmark.json", what="benchmark output")
+    return cases
+
+
+def run(case_dir: str | Path, nominal: str = "ideal", log=print) -> dict:
+    case_dir = Path(case_dir)
+    cases = check_case_set(case_dir)
     spec = robot_spec("dynaarm")
     nom = nominal_model(spec, nominal)
     rows = []
@@ -80,7 +99,7 @@ def run(case_dir: str | Path, nominal: str = "ideal", log=print) -> dict:
         rows.append(row)
         log(json.dumps(row))
     summary = summarize(rows)
-    (case_dir / "benchmark.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=1))
+    write_file(case_dir / "benchmark.json", json.dumps({"summary": summary, "rows": rows}, indent=1))
     return {"summary": summary, "rows": rows}
 
 

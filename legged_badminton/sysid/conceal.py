@@ -16,6 +16,7 @@ import numpy as np
 from legged_badminton.errors import ConfigError
 from legged_badminton.sysid import excite
 from legged_badminton.sysid.effects import EFFECTS
+from legged_badminton.sysid.outputs import TOOL, check_dir, write_file
 from legged_badminton.sysid.sim import Nominal, RobotSpec, nominal_model, robot_spec
 
 TRUTH_RATE = 4000.0
@@ -178,7 +179,7 @@ def make_case(spec: RobotSpec, effect_names: list[str], seed: int, duration: flo
     """One concealed case: (recording arrays, answer). ``base``: the nominal the truth is built on."""
     nom = nominal_model(spec, base) if base != "ideal" else None
     rng = np.random.default_rng(seed)
-    cmds = excite.generate(spec, duration=duration, seed=seed)
+    cmds = excite.generate(spec, duration=duration, seed=seed, what="conceal --duration")
     t, qc = cmds["t"], cmds["q_cmd"]
     qdc = np.zeros_like(qc)
     kp, kd = spec.kp, spec.kd
@@ -195,13 +196,31 @@ def make_case(spec: RobotSpec, effect_names: list[str], seed: int, duration: flo
     return rec, answer
 
 
+MIN_DURATION = 6.0  # [s] the excitation plan needs this much
+
+
+def check_args(n_cases: int, duration: float, null_share: float, pair_share: float) -> None:
+    """Validate ``conceal``'s arguments (named as on the command line)."""
+    if n_cases < 1:
+        raise ConfigError(f"conceal --cases: expected >= 1, got {n_cases}")
+    if not np.isfinite(duration) or duration < MIN_DURATION:
+        raise ConfigError(f"conceal --duration: expected >= {MIN_DURATION:g} s, got {duration}")
+    for name, v in (("--null-share", null_share), ("--pair-share", pair_share)):
+        if not 0.0 <= v <= 1.0:
+            raise ConfigError(f"conceal {name}: expected a probability in [0, 1], got {v}")
+    if null_share + pair_share > 1.0:
+        raise ConfigError(f"conceal --null-share + --pair-share: expected <= 1, got {null_share} + {pair_share}")
+
+
 def generate_cases(out: str | Path, n_cases: int, robot: str = "dynaarm", duration: float = 20.0, seed: int = 0,
                    null_share: float = 0.2, pair_share: float = 0.2, base: str = "ideal") -> list[str]:
-    """Write ``n_cases`` cases: ``out/cases/<id>.npz`` and ``out/answers/<id>.json``."""
-    if n_cases < 1:
-        raise ConfigError(f"conceal.cases: expected >= 1, got {n_cases}")
+    """Write ``n_cases`` cases: ``out/cases/<id>.npz`` and ``out/answers/<id>.json`` (each file atomically;
+    ``out`` must be new, empty or an earlier case set, see ``outputs.check_dir``)."""
+    check_args(n_cases, duration, null_share, pair_share)
     spec = robot_spec(robot)
-    out = Path(out)
+    out = check_dir(out, "cases")
+    write_file(out / "conceal.json", json.dumps({"tool": TOOL, "cases": n_cases, "seed": seed, "duration": duration,
+                                                 "base": base, "null_share": null_share, "pair_share": pair_share}))
     rng = np.random.default_rng(seed)
     ids = []
     for i in range(n_cases):
@@ -214,9 +233,7 @@ def generate_cases(out: str | Path, n_cases: int, robot: str = "dynaarm", durati
             names = [str(EFFECTS[(i + seed) % len(EFFECTS)])]  # cycle so every effect is covered
         cid = f"case{i:03d}"
         rec, ans = make_case(spec, names, seed * 1000 + i, duration, base)
-        (out / "cases").mkdir(parents=True, exist_ok=True)
-        (out / "answers").mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(out / "cases" / f"{cid}.npz", **rec)
-        (out / "answers" / f"{cid}.json").write_text(json.dumps(ans, indent=1))
+        write_file(out / "cases" / f"{cid}.npz", rec)
+        write_file(out / "answers" / f"{cid}.json", json.dumps(ans, indent=1))
         ids.append(cid)
     return ids

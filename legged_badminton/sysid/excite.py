@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from legged_badminton.errors import ConfigError
+from legged_badminton.sysid.outputs import check_file, write_file
 from legged_badminton.sysid.sim import RobotSpec
 
 HOME = {"SH_ROT": 0.0, "SH_FLE": 0.6, "EL_FLE": 1.3, "FA_ROT": 0.0, "WRIST_1": 0.5, "WRIST_2": 0.0}
@@ -24,10 +25,11 @@ def _smooth_ramp(n: int) -> np.ndarray:
 
 
 def generate(spec: RobotSpec, duration: float = 60.0, sample_rate: float = 400.0, command_rate: float = 100.0,
-             seed: int = 0) -> dict[str, np.ndarray]:
-    """Command recording arrays (t, joint_names, q_cmd, segment, kp, kd, robot, fixed_base)."""
-    if duration < 6.0:
-        raise ConfigError(f"excite.duration: expected >= 6 s, got {duration}")
+             seed: int = 0, what: str = "excite.duration") -> dict[str, np.ndarray]:
+    """Command recording arrays (t, joint_names, q_cmd, segment, kp, kd, robot, fixed_base). ``what`` names the
+    duration in an error (the caller's option)."""
+    if not np.isfinite(duration) or duration < 6.0:
+        raise ConfigError(f"{what}: expected >= 6 s, got {duration}")
     if not sample_rate > 0 or not command_rate > 0 or sample_rate % command_rate:
         raise ConfigError(f"excite: sample rate {sample_rate} must be a positive multiple of command rate {command_rate}")
     rng = np.random.default_rng(seed)
@@ -104,8 +106,5 @@ def generate(spec: RobotSpec, duration: float = 60.0, sample_rate: float = 400.0
 
 
 def write(path: str | Path, cmds: dict[str, np.ndarray]) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, **cmds)
-    tmp.replace(path)
+    """Write a command file atomically (the path is checked first: not a directory, writable)."""
+    write_file(check_file(path), cmds)

@@ -2,7 +2,7 @@
 
 Required: ``t`` (T,) s strictly increasing, ``joint_names`` (J,) str, ``q`` (T,J) rad, ``q_cmd`` (T,J) rad.
 Optional: ``qd``, ``qd_cmd``, ``tau`` (T,J); ``segment`` (T,) int; ``kp``, ``kd`` (J,); ``robot`` str;
-``fixed_base`` bool. Every problem raises InputError naming the file, the field, what was expected and got.
+``fixed_base`` bool. Every problem raises RecordingError (an InputError) naming the file, the field, what was expected and got.
 """
 
 from __future__ import annotations
@@ -12,11 +12,13 @@ from pathlib import Path
 
 import numpy as np
 
-from legged_badminton.errors import InputError
+from legged_badminton.sysid.errors import RecordingError
+from legged_badminton.sysid.outputs import write_file
 
 MIN_DURATION = 2.0  # [s] shorter recordings cannot be split into train and held-out segments
 MIN_SAMPLES = 200
 MAX_JITTER = 0.25  # sample periods may vary by this fraction of the median before we refuse
+RATE_RANGE = (50.0, 20000.0)  # [Hz] plausible sample rates of an arm log; outside: t is not in seconds
 
 
 @dataclass
@@ -61,23 +63,31 @@ def save(path: str | Path, rec: Recording) -> None:
         v = getattr(rec, k)
         if v is not None:
             out[k] = v
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, **out)
-    tmp.replace(path)
+    write_file(path, out)
 
 
 def load(path: str | Path, robot_joints: tuple[str, ...] | None = None, robot: str | None = None) -> Recording:
     """Read and validate a recording; columns reordered to ``robot_joints`` when given."""
     path = Path(path)
     where = f"{path}"
-    if not path.is_file():
-        raise InputError(f"{where}: no such file")
+    if path.is_dir():
+        raise RecordingError(f"{where}: is a directory; expected a .npz recording file")
+    if not path.exists():
+        raise RecordingError(f"{where}: no such file")
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4)
+    except OSError as exc:
+        raise RecordingError(f"{where}: cannot read ({exc.strerror or exc})") from None
+    if head != b"PK\x03\x04":  # every .npz is a zip archive
+        what = "an empty file" if not head else ("a single .npy array" if head == b"\x93NUM" else
+                                                 f"not a zip archive (first bytes {head!r})")
+        raise RecordingError(f"{where}: expected a .npz archive (numpy.savez), got {what}")
     try:
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
     except Exception as exc:  # noqa: BLE001 - numpy raises many types on corrupt archives
-        raise InputError(f"{where}: not a readable .npz archive ({type(exc).__name__}: {exc})") from None
+        raise RecordingError(f"{where}: not a readable .npz archive ({type(exc).__name__}: {exc})") from None
     return from_arrays(data, where, robot_joints, robot)
 
 
@@ -86,16 +96,16 @@ def from_arrays(data: dict, where: str = "recording", robot_joints: tuple[str, .
     """Validate a dict of arrays as a recording (see module docstring)."""
     for k in ("t", "joint_names", "q", "q_cmd"):
         if k not in data:
-            raise InputError(f"{where}: field '{k}' is missing (required: t, joint_names, q, q_cmd)")
+            raise RecordingError(f"{where}: field '{k}' is missing (required: t, joint_names, q, q_cmd)")
     t = _float(data["t"], where, "t")
     if t.ndim != 1:
-        raise InputError(f"{where}: field 't': expected shape (T,), got {t.shape}")
+        raise RecordingError(f"{where}: field 't': expected shape (T,), got {t.shape}")
     names = data["joint_names"]
     if names.ndim != 1 or names.dtype.kind not in "US":
-        raise InputError(f"{where}: field 'joint_names': expected a (J,) array of str, got {names.dtype} {names.shape}")
+        raise RecordingError(f"{where}: field 'joint_names': expected a (J,) array of str, got {names.dtype} {names.shape}")
     names = tuple(str(n) for n in names)
     if len(set(names)) != len(names):
-        raise InputError(f"{where}: field 'joint_names': duplicate names in {list(names)}")
+        raise RecordingError(f"{where}: field 'joint_names': duplicate names in {list(names)}")
     T, J = len(t), len(names)
     arrays = {}
     for k, required in (("q", True), ("q_cmd", True), ("qd", False), ("qd_cmd", False), ("tau", False)):
@@ -103,49 +113,53 @@ def from_arrays(data: dict, where: str = "recording", robot_joints: tuple[str, .
             continue
         a = _float(data[k], where, k)
         if a.shape != (T, J):
-            raise InputError(f"{where}: field '{k}': expected shape (T, J) = ({T}, {J}), got {a.shape}")
+            raise RecordingError(f"{where}: field '{k}': expected shape (T, J) = ({T}, {J}), got {a.shape}")
         arrays[k] = a
     for k in ("kp", "kd"):
         if k in data:
             a = _float(data[k], where, k)
             if a.shape != (J,):
-                raise InputError(f"{where}: field '{k}': expected shape (J,) = ({J},), got {a.shape}")
+                raise RecordingError(f"{where}: field '{k}': expected shape (J,) = ({J},), got {a.shape}")
             if np.any(a < 0):
-                raise InputError(f"{where}: field '{k}': expected gains >= 0, got {a.tolist()}")
+                raise RecordingError(f"{where}: field '{k}': expected gains >= 0, got {a.tolist()}")
             arrays[k] = a
     seg = None
     if "segment" in data:
         seg = np.asarray(data["segment"])
         if seg.shape != (T,):
-            raise InputError(f"{where}: field 'segment': expected shape (T,) = ({T},), got {seg.shape}")
+            raise RecordingError(f"{where}: field 'segment': expected shape (T,) = ({T},), got {seg.shape}")
         if seg.dtype.kind not in "iub":
-            raise InputError(f"{where}: field 'segment': expected integer labels, got dtype {seg.dtype}")
+            raise RecordingError(f"{where}: field 'segment': expected integer labels, got dtype {seg.dtype}")
         seg = seg.astype(np.int64)
     rec_robot = str(data["robot"]) if "robot" in data else (robot or "dynaarm")
     if robot is not None and rec_robot != robot:
-        raise InputError(f"{where}: field 'robot': recording is for robot {rec_robot!r}, expected {robot!r}")
+        raise RecordingError(f"{where}: field 'robot': recording is for robot {rec_robot!r}, expected {robot!r}")
     fixed = bool(data["fixed_base"]) if "fixed_base" in data else True
     if not fixed:
-        raise InputError(f"{where}: field 'fixed_base': expected True (the tool replays a fixed-base arm), got False")
-    if T < MIN_SAMPLES or (T > 1 and t[-1] - t[0] < MIN_DURATION):
-        dur = t[-1] - t[0] if T > 1 else 0.0
-        raise InputError(f"{where}: recording too short: {T} samples over {dur:.3f} s, "
-                         f"expected >= {MIN_SAMPLES} samples and >= {MIN_DURATION} s")
+        raise RecordingError(f"{where}: field 'fixed_base': expected True (the tool replays a fixed-base arm), got False")
     dt = np.diff(t)
     if np.any(dt <= 0):
         i = int(np.argmax(dt <= 0))
-        raise InputError(f"{where}: field 't': expected strictly increasing, but t[{i + 1}]={t[i + 1]} <= t[{i}]={t[i]}")
-    med = np.median(dt)
+        raise RecordingError(f"{where}: field 't': expected strictly increasing, but t[{i + 1}]={t[i + 1]} <= t[{i}]={t[i]}")
+    med = np.median(dt) if T > 1 else 0.0
+    if T > 1 and not RATE_RANGE[0] <= 1.0 / med <= RATE_RANGE[1]:
+        hint = " (timestamps in milliseconds? t must be in seconds)" if 1.0 / med < RATE_RANGE[0] else ""
+        raise RecordingError(f"{where}: field 't': median sample period {med:g} gives {1.0 / med:g} Hz; expected seconds "
+                         f"at {RATE_RANGE[0]:g} Hz to {RATE_RANGE[1]:g} Hz{hint}")
+    if T < MIN_SAMPLES or (T > 1 and t[-1] - t[0] < MIN_DURATION):
+        dur = t[-1] - t[0] if T > 1 else 0.0
+        raise RecordingError(f"{where}: recording too short: {T} samples over {dur:.3f} s, "
+                         f"expected >= {MIN_SAMPLES} samples and >= {MIN_DURATION} s")
     if np.max(np.abs(dt - med)) > MAX_JITTER * med:
-        raise InputError(f"{where}: field 't': sample periods vary from {dt.min():.6f} to {dt.max():.6f} s; "
+        raise RecordingError(f"{where}: field 't': sample periods vary from {dt.min():.6f} to {dt.max():.6f} s; "
                          f"expected a uniform rate within {MAX_JITTER:.0%}")
     if robot_joints is not None:
         unknown = [n for n in names if n not in robot_joints]
         if unknown:
-            raise InputError(f"{where}: field 'joint_names': unknown joints {unknown}; robot joints are {list(robot_joints)}")
+            raise RecordingError(f"{where}: field 'joint_names': unknown joints {unknown}; robot joints are {list(robot_joints)}")
         missing = [n for n in robot_joints if n not in names]
         if missing:
-            raise InputError(f"{where}: field 'joint_names': joints {missing} are missing; expected all of {list(robot_joints)}")
+            raise RecordingError(f"{where}: field 'joint_names': joints {missing} are missing; expected all of {list(robot_joints)}")
     rec = Recording(t=t, joint_names=names, q=arrays["q"], q_cmd=arrays["q_cmd"], qd=arrays.get("qd"),
                     qd_cmd=arrays.get("qd_cmd"), tau=arrays.get("tau"), segment=seg, kp=arrays.get("kp"),
                     kd=arrays.get("kd"), robot=rec_robot, fixed_base=fixed)
@@ -155,9 +169,9 @@ def from_arrays(data: dict, where: str = "recording", robot_joints: tuple[str, .
 def _float(a, where: str, name: str) -> np.ndarray:
     a = np.asarray(a)
     if a.dtype.kind not in "fiu":
-        raise InputError(f"{where}: field '{name}': expected numbers, got dtype {a.dtype}")
+        raise RecordingError(f"{where}: field '{name}': expected numbers, got dtype {a.dtype}")
     a = a.astype(np.float64)
     if not np.all(np.isfinite(a)):
         bad = np.argwhere(~np.isfinite(a))[0]
-        raise InputError(f"{where}: field '{name}': contains NaN or inf (first at index {tuple(int(i) for i in bad)})")
+        raise RecordingError(f"{where}: field '{name}': contains NaN or inf (first at index {tuple(int(i) for i in bad)})")
     return a

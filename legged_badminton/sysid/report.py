@@ -1,13 +1,13 @@
 """Report directory: report.json, report.md and PNG plots (time overlays, joint x time residual map, FRF).
 
-Written into a temporary directory that is renamed into place at the end, so a failure leaves nothing.
+Every file is staged under a temporary name in the report directory and renamed into place at the end
+(``outputs.OutputDir``), so a failure leaves nothing half-written; an existing directory is only ever one of
+this tool's own reports (checked by ``outputs.check_dir`` before any computation) and is never deleted.
 """
 
 from __future__ import annotations
 
 import json
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +15,7 @@ from scipy.signal import csd, welch
 
 from legged_badminton.sysid.diagnose import Diagnosis
 from legged_badminton.sysid.locate import locate
+from legged_badminton.sysid.outputs import TOOL, OutputDir
 
 
 def build(diag: Diagnosis, real_path: str, nominal: str) -> dict:
@@ -22,6 +23,7 @@ def build(diag: Diagnosis, real_path: str, nominal: str) -> dict:
     names = d.spec.joint_names
     loc = locate(d.rec.t, diag.screen["residual"], d.q, d.qd, d.qdd, names)
     return {
+        "tool": TOOL,
         "recording": str(real_path), "robot": d.spec.name, "nominal": nominal,
         "nominal_effects_present": list(d.nominal.present),
         "mismatch": loc["mismatch"], "conditions": loc["conditions"], "bands": loc["bands"],
@@ -93,7 +95,7 @@ def _markdown(rep: dict) -> str:
     return "\n".join(L)
 
 
-def _plots(diag: Diagnosis, loc: dict, out: Path) -> None:
+def _plots(diag: Diagnosis, loc: dict, out: OutputDir) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -116,7 +118,7 @@ def _plots(diag: Diagnosis, loc: dict, out: Path) -> None:
     axs[0].legend(loc="upper right")
     axs[-1].set_xlabel("t [s] (held-out windows, re-initialised from measured state)")
     fig.tight_layout()
-    fig.savefig(out / "overlay.png", dpi=80)
+    fig.savefig(out.stage_path("overlay.png"), dpi=80, format="png")
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(10, 3))
     s = loc["window_score"].T
@@ -126,7 +128,7 @@ def _plots(diag: Diagnosis, loc: dict, out: Path) -> None:
     ax.set_title("torque residual per joint and 1 s window (relative to the joint's median)")
     fig.colorbar(im)
     fig.tight_layout()
-    fig.savefig(out / "residual_map.png", dpi=80)
+    fig.savefig(out.stage_path("residual_map.png"), dpi=80, format="png")
     plt.close(fig)
     fs = 1.0 / d.dt
     cmd = d.rec.q_cmd[idx]
@@ -147,24 +149,18 @@ def _plots(diag: Diagnosis, loc: dict, out: Path) -> None:
     axs[1, 0].set_ylabel("phase [deg]")
     axs[0, 0].legend()
     fig.tight_layout()
-    fig.savefig(out / "frf.png", dpi=80)
+    fig.savefig(out.stage_path("frf.png"), dpi=80, format="png")
     plt.close(fig)
 
 
 def write(diag: Diagnosis, out_dir: str | Path, real_path: str, nominal: str) -> dict:
-    out_dir = Path(out_dir)
+    """Write report.json, report.md and the plots into ``out_dir`` (checked beforehand with
+    ``outputs.check_dir(out_dir, 'report')``)."""
     rep, loc = build(diag, real_path, nominal)
-    tmp = Path(tempfile.mkdtemp(prefix=".sysid-", dir=out_dir.parent if out_dir.parent.exists() else None))
-    try:
-        (tmp / "report.json").write_text(json.dumps(rep, indent=1, default=_jsonable))
-        (tmp / "report.md").write_text(_markdown(rep))
-        _plots(diag, loc, tmp)
-        if out_dir.exists():
-            shutil.rmtree(out_dir)
-        shutil.move(str(tmp), str(out_dir))
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    with OutputDir(out_dir, "report") as out:
+        out.put("report.json", json.dumps(rep, indent=1, default=_jsonable))
+        out.put("report.md", _markdown(rep))
+        _plots(diag, loc, out)
     return rep
 
 
