@@ -36,9 +36,9 @@ def test_limit_acting_only_in_training_experiments_is_found_by_segment_cv(tmp_pa
     d = dg.diagnose(rec, spec, nominal_model(spec, "ideal"), generations=2, popsize=4, polish_iters=1,
                     top_k=1, log=lambda *a: None)
     assert [s["effect"] for s in d.selected] == ["torque_limit"]
-    ev = d.fits["torque_limit"]["evidence"]
-    assert ev["split_evidence"]["windows"] < 2 and not ev["split_evidence"]["passed"]
-    assert len(ev["cv_segments"]) >= 2 and set(ev["cv_segments"]) <= set(ids.tolist()) - set(held)
-    assert ev["passed"] and ev["log_ratio_lcb"] > np.log(2)
+    ev = d.fits["torque_limit"].evidence
+    assert ev.split_evidence.windows < 2 and not ev.split_evidence.passed
+    assert len(ev.cv_segments) >= 2 and set(ev.cv_segments) <= set(ids.tolist()) - set(held)
+    assert ev.passed and ev.log_ratio_lcb > np.log(2)
     v = d.selected[0]["params"]["limit"]["WRIST_1"]["value"]
     assert abs(v - limit) < 0.2 * limit

@@ -13,7 +13,7 @@ def test_term_absorbing_only_numerics_is_rejected():
     base = floor * rng.uniform(0.6, 1.2, (8, 6))  # null case: the nominal's error is numerical
     hyp = np.maximum(base - floor, 0.0)  # the most any spurious term can remove
     ev = evidence(base, hyp, floor)
-    assert ev["gain"] > 0 and not ev["passed"] and ev["log_ratio"] <= np.log(2) + 1e-9
+    assert ev.gain > 0 and not ev.passed and ev.log_ratio <= np.log(2) + 1e-9
 
 
 def test_real_effect_passes_even_when_one_window_dominates():
@@ -22,7 +22,7 @@ def test_real_effect_passes_even_when_one_window_dominates():
     base[5] = 3e-5  # one held-out window carries most of the raw gain
     hyp = np.full((6, 6), 2e-8)
     ev = evidence(base, hyp, floor)
-    assert ev["passed"] and ev["log_ratio_lcb"] > np.log(2)
+    assert ev.passed and ev.log_ratio_lcb > np.log(2)
 
 
 def test_overall_rmse_must_improve():
@@ -31,7 +31,7 @@ def test_overall_rmse_must_improve():
     hyp = np.full((6, 6), 1e-8)
     hyp[0] = 5e-5  # most windows better, the pooled error worse
     ev = evidence(base, hyp, floor)
-    assert ev["rmse_hyp"] > ev["rmse_base"] and not ev["passed"]
+    assert ev.rmse_hyp > ev.rmse_base and not ev.passed
 
 
 def test_polish_recovers_least_squares_and_sandwich_covariance():
@@ -77,10 +77,10 @@ def test_evidence_counts_only_windows_where_the_hypothesis_predicts_something_ne
     hyp = base.copy()
     hyp[act] = 2e-8
     ev = evidence(base, hyp, floor, q_base, q_hyp)
-    assert ev["windows"] == 3 and ev["passed"]
+    assert ev.windows == 3 and ev.passed
     hyp[act[0]] = base[act[0]]  # the gain rests on two windows only: leaving one out must still clear log 2
     hyp[act[1]] = base[act[1]]
-    assert not evidence(base, hyp, floor, q_base, q_hyp)["passed"]
+    assert not evidence(base, hyp, floor, q_base, q_hyp).passed
 
 
 def test_balanced_split_holds_out_part_of_a_localised_mismatch():
@@ -111,9 +111,9 @@ def test_evidence_leaves_out_whole_units():
     hyp[[4, 5]] = 2e-8
     diff = np.zeros((W, J))
     diff[[4, 5]] = 1e-4
-    assert evidence(base, hyp, floor, diff=diff)["passed"]  # two units
+    assert evidence(base, hyp, floor, diff=diff).passed  # two units
     one = evidence(base, hyp, floor, diff=diff, units=np.array([0, 1, 2, 3, 4, 4]))
-    assert one["windows"] == 1 and not one["passed"] and one["log_ratio"] > 5
+    assert one.windows == 1 and not one.passed and one.log_ratio > 5
 
 
 def test_evidence_pools_only_the_joints_a_hypothesis_moves():
@@ -132,7 +132,7 @@ def test_evidence_pools_only_the_joints_a_hypothesis_moves():
     hyp = base.copy()
     hyp[act, 4] = 2e-8
     ev = evidence(base, hyp, floor, q_base, q_hyp)
-    assert ev["windows"] == 3 and ev["passed"] and ev["log_ratio_lcb"] > 3
+    assert ev.windows == 3 and ev.passed and ev.log_ratio_lcb > 3
     # pooled over all joints (the former rule) the shoulder's error would swamp it
     pooled = np.log((base[act] + floor[act]).sum() / (hyp[act] + floor[act]).sum())
     assert pooled < np.log(2)
@@ -153,8 +153,10 @@ def test_covering_windows_cover_each_run_with_an_end_window():
 def test_pair_is_listed_by_held_out_contribution():
     from legged_badminton.sysid.diagnose import contribution_order
 
+    from types import SimpleNamespace as NS
+
     h = fit.Hypothesis({"viscous_damping": [1], "coulomb_friction": [1, 2]}, 6)
-    f = {"hyp": h, "over": {"pair without viscous_damping": {"gain": 1e-6},
-                            "pair without coulomb_friction": {"gain": 3e-5}, "viscous_damping": {"gain": 2e-5}}}
+    f = NS(hyp=h, over={"pair without viscous_damping": NS(gain=1e-6),
+                        "pair without coulomb_friction": NS(gain=3e-5), "viscous_damping": NS(gain=2e-5)})
     assert contribution_order(f) == ["coulomb_friction", "viscous_damping"]
-    assert contribution_order({"hyp": h}) == ["viscous_damping", "coulomb_friction"]  # a single: as fitted
+    assert contribution_order(NS(hyp=h, over={})) == ["viscous_damping", "coulomb_friction"]  # a single: as fitted

@@ -41,4 +41,4 @@ def test_diagnose_names_hidden_friction_and_writes_report(tmp_path, capsys):
     assert r["fitted"]["heldout"]["overall"] < 0.5 * r["nominal"]["heldout"]["overall"]
     assert sel["evidence"]["passed"] and sel["evidence"]["log_ratio_lcb"] > np.log(2)
     md = (out / "report.md").read_text()
-    assert "coulomb_friction" in md and "Verdict: missing: coulomb_friction" in md
+    assert "coulomb_friction" in md and "Verdict: explained by coulomb_friction" in md

@@ -57,10 +57,10 @@ def test_screen_ranks_hidden_friction_first():
     fr[2] = 3.0
     spec, rec = _truth_recording({"coulomb_friction": {"friction": fr}})
     data = diagnose.prepare(rec, spec, nominal_model(spec, "ideal"))
-    scr = diagnose.screen(data)["effects"]
-    assert scr["coulomb_friction"]["share"][2] > 0.5
-    assert 2 in scr["coulomb_friction"]["joints"]
-    assert abs(scr["coulomb_friction"]["seed"]["friction"][2] - 3.0) < 1.0
+    scr = diagnose.screen(data).effects
+    assert scr["coulomb_friction"].share[2] > 0.5
+    assert 2 in scr["coulomb_friction"].joints
+    assert abs(scr["coulomb_friction"].seed["friction"][2] - 3.0) < 1.0
 
 
 def test_replay_matches_truth_and_friction_changes_it():
@@ -114,7 +114,7 @@ def test_second_effect_screen_sees_what_the_first_leaves():
     fr[2] = 3.0
     spec, rec = _truth_recording({"coulomb_friction": {"friction": fr}})
     data = diagnose.prepare(rec, spec, nominal_model(spec, "ideal"))
-    before = diagnose.screen(data)["effects"]["coulomb_friction"]["score"]
-    after = diagnose.screen(diagnose.given(data, {"coulomb_friction": {"friction": fr}}))["effects"]
-    assert after["coulomb_friction"]["score"] < 0.05 * before
-    assert max(o["score"] for o in after.values()) < 0.1 * before
+    before = diagnose.screen(data).effects["coulomb_friction"].score
+    after = diagnose.screen(diagnose.given(data, {"coulomb_friction": {"friction": fr}})).effects
+    assert after["coulomb_friction"].score < 0.05 * before
+    assert max(o.score for o in after.values()) < 0.1 * before

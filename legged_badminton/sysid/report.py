@@ -21,15 +21,14 @@ from legged_badminton.sysid.outputs import TOOL, OutputDir
 def build(diag: Diagnosis, real_path: str, nominal: str) -> dict:
     d = diag.data
     names = d.spec.joint_names
-    loc = locate(d.rec.t, diag.screen["residual"], d.q, d.qd, d.qdd, names)
+    loc = locate(d.rec.t, diag.screen.residual, d.q, d.qd, d.qdd, names)
     return {
         "tool": TOOL,
         "recording": str(real_path), "robot": d.spec.name, "nominal": nominal,
         "nominal_effects_present": list(d.nominal.present),
         "mismatch": loc["mismatch"], "conditions": loc["conditions"], "bands": loc["bands"],
         "hypotheses": diag.hypotheses, "selected": diag.selected,
-        "verdict": ("no significant missing effect" if not diag.selected else
-                    "missing: " + ", ".join(s["effect"] for s in diag.selected)),
+        "verdict": diag.verdict.text, "verdict_kind": diag.verdict.kind, "verdict_detail": diag.verdict.to_dict(),
         "retuned": diag.retuned, "confounds": diag.confounds, "rmse": diag.rmse, "split": diag.split,
         "numerical_floor": diag.floor, "signature_after_fit": diag.signatures,
         "decision_rule": ("held-out windows where the hypothesis' replay differs from the base's by more than the"
@@ -50,6 +49,23 @@ def _markdown(rep: dict) -> str:
          f"**Verdict: {rep['verdict']}.**", ""]
     fl = rep["numerical_floor"]
     L += [f"Numerical floor of the nominal replay (time-step error, Richardson): RMSE {fl['rmse']:.2e} rad.", ""]
+    vd = rep["verdict_detail"]
+    of = vd["over_floor"]
+    L += [f"Error relative to the floor (pooled MSE / floor, leave-one-window-out minimum): nominal "
+          f"{of['nominal']['heldout']:.1f}x held-out, {of['nominal']['train']:.1f}x training; fitted "
+          f"{of['fitted']['heldout']:.1f}x held-out, {of['fitted']['train']:.1f}x training (a complete model leaves "
+          "about 1x; up to 2x cannot be told from numerics).", ""]
+    if vd["where"]:
+        w = vd["where"]
+        L += ["## Where the unexplained mismatch sits", ""]
+        L += [f"- joint {j['joint']}: {j['over_floor']:.1f}x the floor" for j in w["joints"]]
+        L += [f"- t {x['t_start']:.2f}-{x['t_end']:.2f} s (experiment {x['experiment']}, {x['split']}): {x['joint']} "
+              f"{x['over_floor']:.0f}x the floor" for x in w["windows"]]
+        for j, b in w["bands"].items():
+            L.append(f"- {j} error by band: " + ", ".join(f"{k} {v:.0%}" for k, v in b.items()))
+        for j, c in w["conditions"].items():
+            L.append(f"- {j} error RMS in condition / overall: " + ", ".join(f"{k} {v:.2f}" for k, v in c.items()))
+        L.append("")
     L += ["## Selected effects", ""]
     if not rep["selected"]:
         L.append("None: no candidate's held-out improvement cleared the numerical-floor bound (log 2) with any one window left out.")
@@ -80,7 +96,10 @@ def _markdown(rep: dict) -> str:
         L += ["", "## Confounded pairs", ""]
         for c in rep["confounds"]:
             what = f"scores {c['scores']}" if "scores" in c else f"{c['params'][0]} ~ {c['params'][1]}, ρ = {c['corr']}"
-            L.append(f"- {c['effects'][0]} vs {c['effects'][1]} ({c['kind']}; {what}): {c['advice']}")
+            L.append(f"- {c['effects'][0]} vs {c['effects'][1]} ({c['kind']}; {what}): {c['advice']}. "
+                     f"Command file: `{c['separate']}`")
+            for k, f in c.get("fits", {}).items():
+                L.append(f"  - {k}: held-out RMSE {f['heldout_rmse']:.2e} rad, {f['params']}")
     L += ["", "## RMSE [rad] per joint", "", "| joint | nominal train | fitted train | nominal held-out | fitted held-out "
           "| held-out error / floor (nominal -> fitted) |", "|---|---|---|---|---|---|"]
     r, sg = rep["rmse"], rep["signature_after_fit"]
@@ -141,6 +160,8 @@ def _plots(diag: Diagnosis, loc: dict, out: OutputDir) -> None:
             _, puy = csd(u, y, fs=fs, nperseg=n, axis=1)
             H = puy.mean(axis=0) / (puu.mean(axis=0) + 1e-20)
             m = (f > 0.2) & (f < 10)
+            if not np.any(np.abs(H[m]) > 0):
+                continue  # a joint the held-out windows do not command: no response to plot
             axs[0, j].loglog(f[m], np.abs(H[m]), col, lw=0.8, label=lab)
             axs[1, j].semilogx(f[m], np.degrees(np.angle(H[m])), col, lw=0.8)
         axs[0, j].set_title(names[j])

@@ -1,0 +1,249 @@
+"""Stage 4, select: which fitted hypothesis explains the recording.
+
+A single is selected when its held-out evidence passes (``evidence.evidence``); of rivals the held-out data
+cannot separate, the one with fewer parameters. A second effect (forward selection with a backward check)
+is screened on the residual the first leaves and must pass the same test against the nominal, against each
+single fit and against the pair without either effect. Confounds are reported with the experiment that
+would separate them."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from legged_badminton.sysid import effects as fx
+from legged_badminton.sysid.confirm import FitRecord, Fitter
+from legged_badminton.sysid.equation import given
+from legged_badminton.sysid.evidence import evidence, indistinguishable, left_over, oe_score
+from legged_badminton.sysid.screen import screen
+from legged_badminton.sysid.separate import advice
+
+
+def _n_par(f: FitRecord) -> int:
+    return len(f.hyp.coords())
+
+
+def select_single(fits: dict[str, FitRecord], labels: list[str], floor_w: np.ndarray, log=print) -> str | None:
+    """The passing single with the largest held-out gain, or a simpler one the held-out data cannot tell
+    apart from it (e.g. viscous damping vs a kd scale with kp at 1, when qd_cmd = 0)."""
+    order = sorted(labels, key=lambda k: -fits[k].evidence.gain)
+    passed = [k for k in order if fits[k].evidence.passed]
+    best = passed[0] if passed else None
+    if best:
+        ties = [k for k in passed[1:] if _n_par(fits[k]) < _n_par(fits[best])
+                and indistinguishable(fits[k].err_heldout, fits[best].err_heldout, floor_w)[0]]
+        if ties:
+            log(f"  {ties[0]} is indistinguishable from {best} on held-out data with fewer parameters")
+            best = min(ties, key=lambda k: (_n_par(fits[k]), -fits[k].evidence.gain))
+    return best
+
+
+@dataclass
+class PairPlan:
+    anchor: str
+    combos: list[tuple[str, str]]
+    screens: dict  # effect -> the screen of what the anchor leaves, for effects it proposed
+
+
+def plan_pairs(fx_: Fitter, fits: dict[str, FitRecord], labels: list[str], ref: str | None, log=print) -> PairPlan | None:
+    """The pairs to try: only when the selected single (or, when none passed, the nominal) leaves a held-out
+    MSE above 2 floors with any one window left out (a complete model leaves about 1x). Anchor: the selected
+    single, else the single with the largest held-out gain; its partners: the top two of a screen of the
+    residual it leaves (forward selection) and the fitted runners-up (two effects that each explain part of
+    the error can lose, one by one, to a flexible single that mimics both), plus the runners-up together."""
+    w = fx_.win
+    order = sorted(labels, key=lambda k: -fits[k].evidence.gain)
+    left = left_over(fits[ref].err_heldout if ref else w.base_err["heldout"], w.floor_w)
+    useful = [k for k in order if fits[k].evidence.gain > 0]
+    if left <= 2.0 or not useful:
+        log(f"{ref or 'nominal'} leaves held-out MSE {left:.2f}x the floor (leave-one-out min): no pair fit")
+        return None
+    anchor = ref or useful[0]
+    scr2 = screen(given(fx_.data, fits[anchor].params), floor=w.floor_joint if fx_.scr.cv else None)
+    second = scr2.candidates(2, exclude=(anchor,))
+    log(f"screen of what {anchor} leaves: {[(n, round(scr2.effects[n].score, 4)) for n in second]}")
+    # an effect the second screen proposes takes its joints and seed from that screen (the residual the
+    # anchor leaves), not from its single fit, which had to mimic the anchor's effect as well
+    screens = {n: scr2 for n in second}
+    rest = [k for k in useful if k != anchor][:2]
+    combos = [(anchor, k) for k in dict.fromkeys(second + rest)]
+    if len(rest) == 2:
+        combos.append(tuple(rest))
+    return PairPlan(anchor, combos[:3], screens)
+
+
+def fit_pairs(fx_: Fitter, fits: dict[str, FitRecord], plan: PairPlan, ref: str | None,
+              log=print) -> tuple[list[str], list[str]]:
+    """Fit the planned pairs (and, in the same lock-step stage, any of their effects that was never fitted
+    alone: a pair must beat each of its effects' single fits, and a single that was never tried cannot be
+    ruled out). Adds the records to ``fits``; returns the late singles' and the pairs' labels."""
+    w, scr = fx_.win, fx_.scr
+    combos, screens = plan.combos, plan.screens
+    pairs = [fx_.hypothesis(list(c), seed_from={e: fits[e].params[e] for e in c if e in fits
+                                                and (e == c[0] or e not in screens)},
+                            screens=screens if c[0] == plan.anchor else {}) for c in combos]
+    extra = [e for e in dict.fromkeys(e for c in combos for e in c) if e not in fits]
+    extra_h = [fx_.hypothesis([e]) if (not fx.LIB[e].per_joint or scr.effects[e].joints)
+               else fx_.hypothesis([e], screens=screens) for e in extra]
+    log(f"fitting pairs {[h.label() for h in pairs]}" + (f" and singles {extra}" if extra else ""))
+    res = fx_.fit(pairs + extra_h)
+    res, res_x = res[:len(pairs)], res[len(pairs):]
+    if extra:
+        fx_.score(res_x)
+        for e, r in zip(extra, res_x):
+            fits[e] = r
+            log(f"  {e}: held-out RMSE {r.evidence.rmse_base:.2e} -> {r.evidence.rmse_hyp:.2e}, "
+                f"log-ratio LCB {r.evidence.log_ratio_lcb:.2f} vs log 2: {'pass' if r.evidence.passed else 'fail'}")
+    # backward check: each pair also without one of its effects, the other kept at the pair's values (a pair
+    # must not pass only because its re-fit improved the first effect's parameters)
+    reduced = [{e: v for e, v in r.params.items() if e != drop} for r in res for drop in r.params]
+    pe = fx_.evaluate([r.params for r in res] + reduced)
+    nr = len(res)
+    for i, r in enumerate(res):
+        r.err_heldout, r.q_heldout = pe["heldout"][i], pe["q_heldout"][i]
+        rivals = [k for k in dict.fromkeys([*combos[i], *([ref] if ref else [])]) if k in fits]
+        over = {k: evidence(fits[k].err_heldout, r.err_heldout, w.floor_w, fits[k].q_heldout, r.q_heldout)
+                for k in rivals}
+        for m, drop in enumerate(r.params):
+            kk = nr + 2 * i + m
+            over[f"pair without {drop}"] = evidence(pe["heldout"][kk], r.err_heldout, w.floor_w,
+                                                    pe["q_heldout"][kk], r.q_heldout)
+        r.evidence = evidence(w.base_err["heldout"], r.err_heldout, w.floor_w, w.q_nominal, r.q_heldout)
+        r.score = oe_score(r.err_heldout, w.base_err["heldout"])
+        r.over = over
+        r.evidence_over_single = over[min(over, key=lambda k: over[k].log_ratio_lcb)]
+        r.pair_passed = r.evidence.passed and all(o.passed for o in over.values())
+        fits[r.label] = r
+        log(f"  {r.label}: over nominal LCB {r.evidence.log_ratio_lcb:.2f}, over "
+            + ", ".join(f"{k} {o.log_ratio_lcb:.2f}" for k, o in over.items())
+            + f" vs log 2: {'pass' if r.pair_passed else 'fail'}")
+    return extra, [r.label for r in res]
+
+
+def select_pair(fits: dict[str, FitRecord], pair_labels: list[str], late: list[str], selected: str | None,
+                floor_w: np.ndarray, log=print) -> str | None:
+    """Of passing pairs the largest gain, or a simpler indistinguishable one; if no pair passes, a single
+    fitted only in the pair stage replaces the selected one when its held-out gain is larger."""
+    ok = sorted((k for k in pair_labels if fits[k].pair_passed), key=lambda k: -fits[k].evidence.gain)
+    if ok:
+        best = ok[0]
+        ties = [k for k in ok[1:] if _n_par(fits[k]) < _n_par(fits[best])
+                and indistinguishable(fits[k].err_heldout, fits[best].err_heldout, floor_w)[0]]
+        return min(ties, key=lambda k: (_n_par(fits[k]), -fits[k].evidence.gain)) if ties else best
+    late = sorted((e for e in late if fits[e].evidence.passed), key=lambda k: -fits[k].evidence.gain)
+    if late and (selected is None or fits[late[0]].evidence.gain > fits[selected].evidence.gain):
+        log(f"  {late[0]} (fitted alone with the pairs) passes with a larger held-out gain than {selected}")
+        return late[0]
+    return selected
+
+
+def fit_partners(fx_: Fitter, fits: dict[str, FitRecord], selected: str | None, log=print) -> list[str]:
+    """Fit, alone, each confusable partner (``effects.LIB[e].confusable``) of a selected effect that was not
+    fitted yet, on the selected effect's joints: two explanations that fit the held-out data alike must both
+    be seen to be reported as a confound (a kd scale answered for viscous damping, with damping never tried,
+    would name one and hide the other). Returns the new labels."""
+    if not selected:
+        return []
+    sel = fits[selected]
+    hyps = []
+    for eff, joints in sel.hyp.effects.items():
+        for p in fx.LIB[eff].confusable:
+            if p in fits or p in sel.hyp.effects or any(h.label() == p for h in hyps):
+                continue
+            h = fx_.hypothesis([p])
+            if fx.LIB[p].per_joint:
+                js = list(joints) if joints else list(h.effects[p])
+                if not js:
+                    continue
+                h.effects[p] = js
+            hyps.append(h)
+    if not hyps:
+        return []
+    log(f"fitting the confusable partners {[h.label() for h in hyps]} of {selected}")
+    recs = fx_.fit(hyps)
+    fx_.score(recs)
+    for r in recs:
+        fits[r.label] = r
+        log(f"  {r.label}: held-out RMSE {r.evidence.rmse_base:.2e} -> {r.evidence.rmse_hyp:.2e}, "
+            f"log-ratio LCB {r.evidence.log_ratio_lcb:.2f} vs log 2: {'pass' if r.evidence.passed else 'fail'}")
+    return [r.label for r in recs]
+
+
+def prefer_simpler(fits: dict[str, FitRecord], selected: str | None, rivals: list[str], floor_w: np.ndarray,
+                   log=print) -> str | None:
+    """A passing rival with fewer parameters that the held-out data cannot tell apart from the selected
+    single replaces it (parsimony, as among the first singles)."""
+    if not selected or "+" in selected:
+        return selected
+    ties = [k for k in rivals if fits[k].evidence.passed and _n_par(fits[k]) < _n_par(fits[selected])
+            and indistinguishable(fits[k].err_heldout, fits[selected].err_heldout, floor_w)[0]]
+    if not ties:
+        return selected
+    best = min(ties, key=lambda k: (_n_par(fits[k]), -fits[k].evidence.gain))
+    log(f"  {best} is indistinguishable from {selected} on held-out data with fewer parameters")
+    return best
+
+
+def contribution_order(f: FitRecord) -> list[str]:
+    """The effects of a selected fit in reporting order. A pair is listed by each effect's held-out
+    contribution: the held-out MSE gain of the pair over the pair without that effect (the other kept at
+    the pair's values), largest first, not by which effect anchored the search (an effect that takes part
+    of another's error can pass alone first: viscous damping for a Coulomb friction the screen ranked 4th)."""
+    effs = list(f.hyp.effects)
+    over = f.over or {}
+    if all(f"pair without {e}" in over for e in effs):
+        effs.sort(key=lambda e: -over[f"pair without {e}"].gain)
+    return effs
+
+
+def _summary(f: FitRecord, joint_names) -> dict:
+    out = {}
+    for eff, joints in f.hyp.effects.items():
+        for p, v in f.params[eff].items():
+            if fx.LIB[eff].per_joint:
+                out[f"{eff}.{p}"] = {joint_names[j]: round(float(v[j]), 6) for j in joints}
+            else:
+                out[f"{eff}.{p}"] = round(float(v), 6)
+    return {"params": out, "heldout_rmse": f.evidence.rmse_hyp, "passed": f.evidence.passed}
+
+
+def _separate_cmd(a: str, b: str, joints: list[str]) -> str:
+    js = f" --joints {','.join(joints)}" if joints else ""
+    return f"python -m legged_badminton.sysid excite --separate {a},{b}{js} --out separate_{a}_{b}.npz"
+
+
+def confounds(fits: dict[str, FitRecord], labels: list, selected_label: str | None, joint_names,
+              floor_w: np.ndarray) -> list:
+    """Confounded pairs, each with both fits and the experiment that separates them (``excite --separate``):
+    (a) rival single hypotheses of the selected effect whose held-out errors are not significantly different
+    (paired t of the floor-regularised log MSE over held-out windows) while both pass; (b) inside the selected
+    fit, parameters whose estimates are strongly correlated (|ρ| > 0.9 in the sandwich covariance)."""
+    out = []
+    good = [k for k in labels if k in fits and fits[k].evidence.passed]
+    top = selected_label.split("+") if selected_label else []
+    for i, a in enumerate(good):
+        for b in good[i + 1:]:
+            if a not in top and b not in top:
+                continue  # only rivals of the selected effects matter
+            same, tstat = indistinguishable(fits[a].err_heldout, fits[b].err_heldout, floor_w)
+            if same:
+                js = sorted({joint_names[j] for k in (a, b) for j in fits[k].hyp.effects[k]},
+                            key=list(joint_names).index)
+                out.append({"effects": [a, b], "kind": "held-out evidence indistinguishable",
+                            "scores": [round(fits[a].score, 4), round(fits[b].score, 4)], "t": round(tstat, 3),
+                            "fits": {k: _summary(fits[k], joint_names) for k in (a, b)},
+                            "advice": advice(a, b), "separate": _separate_cmd(a, b, js)})
+    if selected_label and fits[selected_label].corr is not None:
+        f = fits[selected_label]
+        c, co = f.corr, f.coords
+        name = lambda k: f"{co[k][0]}.{co[k][1]}" + (f"[{joint_names[co[k][2]]}]" if co[k][2] is not None else "")  # noqa: E731
+        for i in range(len(co)):
+            for j in range(i + 1, len(co)):
+                if abs(c[i, j]) > 0.9:
+                    js = [joint_names[co[k][2]] for k in (i, j) if co[k][2] is not None]
+                    out.append({"effects": [co[i][0], co[j][0]], "kind": "parameter correlation",
+                                "params": [name(i), name(j)], "corr": round(float(c[i, j]), 3),
+                                "advice": advice(co[i][0], co[j][0]),
+                                "separate": _separate_cmd(co[i][0], co[j][0], sorted(set(js)))})
+    return out
