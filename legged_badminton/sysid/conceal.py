@@ -1,9 +1,15 @@
-"""Concealed test data: "real" recordings from an independent truth simulator with hidden effects.
+"""Concealed test data: "real" recordings from a truth simulator with hidden effects. Answers go to a
+separate ``answers/`` folder the tool never reads.
 
-The truth simulator shares nothing with the diagnosis replay but the robot description and the written
-effect definitions (docs/sysid.md): it runs C MuJoCo (not Newton / MuJoCo-Warp) with the RK4 integrator at
-4 kHz (the replay: implicit-damping Euler steps at the sample rate), computes the drive explicitly in its
-own numpy code, and adds sensor noise. Answers go to a separate ``answers/`` folder the tool never reads.
+Two engines (``--engine``):
+
+* ``mujoco-rk4`` (default; the benchmark's engine before ``independent`` existed): C MuJoCo (not Newton /
+  MuJoCo-Warp) with the RK4 integrator at 4 kHz, the drive computed explicitly in numpy, sensor noise, the
+  commands of ``excite``, a settled start. Coulomb friction, viscous damping and armature go into MuJoCo's
+  joint fields, so they run the same frictionloss/damping/armature code as the replay's MuJoCo-Warp solver.
+* ``independent`` (``truthsim``): the rigid-body terms from MuJoCo, everything else its own: semi-implicit
+  Euler at 8 kHz with hard Coulomb friction, every effect written apart from the replay's, encoder
+  quantisation, the excitation families of ``motions`` (not ``excite``'s), a start from rest under gravity.
 """
 
 from __future__ import annotations
@@ -14,10 +20,13 @@ from pathlib import Path
 import numpy as np
 
 from legged_badminton.errors import ConfigError
-from legged_badminton.sysid import excite
+from legged_badminton.sysid import excite, motions
 from legged_badminton.sysid.effects import EFFECTS
 from legged_badminton.sysid.outputs import TOOL, check_dir, write_file
 from legged_badminton.sysid.sim import Nominal, RobotSpec, nominal_model, robot_spec
+from legged_badminton.sysid.truthsim import IndependentTruth
+
+ENGINES = ("mujoco-rk4", "independent")
 
 TRUTH_RATE = 4000.0
 Q_NOISE = 2.5e-5  # [rad] encoder accuracy (robot_figures.md B5: ±25 µrad)
@@ -174,33 +183,50 @@ def random_effect(name: str, spec: RobotSpec, rng: np.random.Generator, tau_max:
     raise ConfigError(f"conceal: unknown effect {name!r}")
 
 
+def _commands(spec: RobotSpec, engine: str, duration: float, seed: int) -> dict:
+    if engine == "independent":
+        c = motions.plan(spec, duration, seed)
+        return {**c, "joint_names": np.array(spec.joint_names)}
+    return excite.generate(spec, duration=duration, seed=seed, what="conceal --duration")
+
+
+def _truth(engine: str):
+    if engine not in ENGINES:
+        raise ConfigError(f"conceal --engine: expected one of {list(ENGINES)}, got {engine!r}")
+    return IndependentTruth if engine == "independent" else TruthSim
+
+
 def make_case(spec: RobotSpec, effect_names: list[str], seed: int, duration: float,
-              base: str = "ideal") -> tuple[dict, dict]:
+              base: str = "ideal", engine: str = "mujoco-rk4") -> tuple[dict, dict]:
     """One concealed case: (recording arrays, answer). ``base``: the nominal the truth is built on."""
+    truth = _truth(engine)
     nom = nominal_model(spec, base) if base != "ideal" else None
     rng = np.random.default_rng(seed)
-    cmds = excite.generate(spec, duration=duration, seed=seed, what="conceal --duration")
+    cmds = _commands(spec, engine, duration, seed)
     t, qc = cmds["t"], cmds["q_cmd"]
     qdc = np.zeros_like(qc)
     kp, kd = spec.kp, spec.kd
     tau_max = np.ones(len(spec.joint_names))
     if "torque_limit" in effect_names:
-        _, _, tau0 = TruthSim(spec, {}, base=nom).run(t, qc, qdc, kp, kd, np.random.default_rng(0))
+        _, _, tau0 = truth(spec, {}, base=nom).run(t, qc, qdc, kp, kd, np.random.default_rng(0))
         tau_max = np.percentile(np.abs(tau0), 99, axis=0)
     effects = {n: random_effect(n, spec, rng, tau_max) for n in effect_names}
-    q, qd, _ = TruthSim(spec, effects, base=nom).run(t, qc, qdc, kp, kd, rng)
+    q, qd, _ = truth(spec, effects, base=nom).run(t, qc, qdc, kp, kd, rng)
     rec = {"t": t, "joint_names": cmds["joint_names"], "q": q, "qd": qd, "q_cmd": qc, "segment": cmds["segment"],
            "kp": kp, "kd": kd, "robot": np.array(spec.name), "fixed_base": np.array(True)}
     answer = {"effects": [{"effect": n, "params": {k: np.asarray(v).tolist() for k, v in p.items()}}
-                          for n, p in effects.items()], "seed": seed, "duration": duration, "base": base}
+                          for n, p in effects.items()], "seed": seed, "duration": duration, "base": base,
+              "engine": engine}
     return rec, answer
 
 
 MIN_DURATION = 6.0  # [s] the excitation plan needs this much
 
 
-def check_args(n_cases: int, duration: float, null_share: float, pair_share: float) -> None:
+def check_args(n_cases: int, duration: float, null_share: float, pair_share: float,
+               engine: str = "mujoco-rk4") -> None:
     """Validate ``conceal``'s arguments (named as on the command line)."""
+    _truth(engine)
     if n_cases < 1:
         raise ConfigError(f"conceal --cases: expected >= 1, got {n_cases}")
     if not np.isfinite(duration) or duration < MIN_DURATION:
@@ -213,14 +239,16 @@ def check_args(n_cases: int, duration: float, null_share: float, pair_share: flo
 
 
 def generate_cases(out: str | Path, n_cases: int, robot: str = "dynaarm", duration: float = 20.0, seed: int = 0,
-                   null_share: float = 0.2, pair_share: float = 0.2, base: str = "ideal") -> list[str]:
+                   null_share: float = 0.2, pair_share: float = 0.2, base: str = "ideal",
+                   engine: str = "mujoco-rk4") -> list[str]:
     """Write ``n_cases`` cases: ``out/cases/<id>.npz`` and ``out/answers/<id>.json`` (each file atomically;
     ``out`` must be new, empty or an earlier case set, see ``outputs.check_dir``)."""
-    check_args(n_cases, duration, null_share, pair_share)
+    check_args(n_cases, duration, null_share, pair_share, engine)
     spec = robot_spec(robot)
     out = check_dir(out, "cases")
     write_file(out / "conceal.json", json.dumps({"tool": TOOL, "cases": n_cases, "seed": seed, "duration": duration,
-                                                 "base": base, "null_share": null_share, "pair_share": pair_share}))
+                                                 "base": base, "null_share": null_share, "pair_share": pair_share,
+                                                 "engine": engine}))
     rng = np.random.default_rng(seed)
     ids = []
     for i in range(n_cases):
@@ -232,7 +260,7 @@ def generate_cases(out: str | Path, n_cases: int, robot: str = "dynaarm", durati
         else:
             names = [str(EFFECTS[(i + seed) % len(EFFECTS)])]  # cycle so every effect is covered
         cid = f"case{i:03d}"
-        rec, ans = make_case(spec, names, seed * 1000 + i, duration, base)
+        rec, ans = make_case(spec, names, seed * 1000 + i, duration, base, engine)
         write_file(out / "cases" / f"{cid}.npz", rec)
         write_file(out / "answers" / f"{cid}.json", json.dumps(ans, indent=1))
         ids.append(cid)
