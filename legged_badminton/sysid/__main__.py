@@ -27,11 +27,17 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--popsize", type=int, default=8, help="CMA-ES population (parallel worlds per window)")
     d.add_argument("--top-k", type=int, default=3, help="screened effects confirmed by output-error fits")
     d.add_argument("--polish-iters", type=int, default=2, help="Levenberg-Marquardt iterations after CMA-ES")
+    d.add_argument("--export-config", default=None, metavar="PATH",
+                   help="write the identified effects as an actuator config override (.json) for the training env "
+                        "(RobotCfg.actuator_override); diagnose with --nominal project to feed training")
     e = sub.add_parser("excite", help="write an excitation command recording")
     e.add_argument("--out", required=True, help="command file (.npz)")
     e.add_argument("--robot", default="dynaarm")
     e.add_argument("--duration", type=float, default=60.0)
     e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--separate", default=None, metavar="A,B",
+                   help="write the experiment that separates two confounded effects (names as in the report)")
+    e.add_argument("--joints", default=None, help="with --separate: comma-separated joints to excite (default all)")
     c = sub.add_parser("conceal", help="write concealed 'real' recordings + separate answer files")
     c.add_argument("--cases", type=int, required=True)
     c.add_argument("--out", required=True, help="case directory (new, empty, or an earlier case set)")
@@ -39,11 +45,21 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--base", default="ideal", choices=["ideal", "project"],
                    help="nominal the truth is built on (project: the training env's arm; diagnose with the same --nominal)")
+    c.add_argument("--engine", default="mujoco-rk4", choices=["mujoco-rk4", "independent"],
+                   help="truth simulator (docs/sysid.md): mujoco-rk4 (C MuJoCo RK4, effects in MuJoCo's joint fields, "
+                        "excite's commands) or independent (own integrator, hard friction, own effects and motions)")
     c.add_argument("--null-share", type=float, default=0.2, help="probability of a case with no hidden effect")
     c.add_argument("--pair-share", type=float, default=0.2, help="probability of a case with two hidden effects")
     b = sub.add_parser("benchmark", help="run diagnose on every concealed case in DIR and score it")
-    b.add_argument("dir")
+    b.add_argument("dir", nargs="+", help="case directory (with --merge: one or more)")
     b.add_argument("--nominal", default="ideal", choices=["ideal", "project"])
+    b.add_argument("--shard", default=None, metavar="K/N", help="only every N-th case from the K-th (parallel runs)")
+    b.add_argument("--merge", action="store_true", help="summarise the shard files of the directories, run nothing")
+    bl = sub.add_parser("baseline", help="mujoco.sysid with the true structure, and a fixed-structure fit, on DIR")
+    bl.add_argument("dir")
+    bl.add_argument("--method", default="both", choices=["both", "mujoco-sysid", "fixed-structure"])
+    bl.add_argument("--nominal", default="ideal", choices=["ideal", "project"])
+    bl.add_argument("--limit", type=int, default=None, help="only the first N cases")
     return ap
 
 
@@ -59,11 +75,20 @@ def _diagnose(a) -> None:
     nom = nominal_model(spec, a.nominal)
     rec = recording.load(a.real, spec.joint_names, robot=a.robot)
     outputs.check_dir(a.out, "report")
+    if a.export_config is not None:
+        outputs.check_file(a.export_config, what="--export-config")
     diag = diagnose.diagnose(rec, spec, nom, generations=a.generations, popsize=a.popsize, top_k=a.top_k,
                              polish_iters=a.polish_iters, log=lambda m: print(m, file=sys.stderr))
     rep = report.write(diag, a.out, a.real, a.nominal)
-    print(f"{rep['verdict']}; held-out RMSE {rep['rmse']['nominal']['heldout']['overall']:.5f} -> "
-          f"{rep['rmse']['fitted']['heldout']['overall']:.5f} rad; report in {a.out}")
+    print(f"{rep['verdict']}; report in {a.out}")
+    if a.export_config is not None:
+        from legged_badminton.sysid.export import actuator_override
+
+        ov = actuator_override(rep["selected"] + rep["retuned"], diag.data, rep)
+        outputs.write_file(a.export_config, ov.to_json())
+        n = sum(len(v) for v in ov.values.values()) + (ov.belt is not None)
+        skipped = f"; not expressible: {[x['effect'] for x in ov.not_applied]}" if ov.not_applied else ""
+        print(f"actuator override with {n} values in {a.export_config}{skipped}")
 
 
 def _excite(a) -> None:
@@ -72,6 +97,20 @@ def _excite(a) -> None:
 
     spec = robot_spec(a.robot)
     outputs.check_file(a.out)
+    if a.separate is not None:
+        from legged_badminton.sysid import separate
+
+        pair = [x.strip() for x in a.separate.split(",")]
+        if len(pair) != 2:
+            raise ConfigError(f"excite --separate: expected two effects A,B, got {a.separate!r}")
+        joints = [x.strip() for x in a.joints.split(",")] if a.joints else None
+        cmds = separate.command_file(spec, pair[0], pair[1], joints, seed=a.seed)
+        excite.write(a.out, cmds)
+        print(f"wrote {len(cmds['t'])} samples ({cmds['t'][-1]:.1f} s) separating {pair[0]} from {pair[1]}: "
+              f"{separate.advice(*pair)}; to {a.out}")
+        return
+    if a.joints is not None:
+        raise ConfigError("excite --joints: only with --separate")
     cmds = excite.generate(spec, duration=a.duration, seed=a.seed, what="excite --duration")
     excite.write(a.out, cmds)
     print(f"wrote {len(cmds['t'])} samples ({a.duration:g} s) to {a.out}")
@@ -80,25 +119,40 @@ def _excite(a) -> None:
 def _conceal(a) -> None:
     from legged_badminton.sysid import conceal, outputs
 
-    conceal.check_args(a.cases, a.duration, a.null_share, a.pair_share)
+    conceal.check_args(a.cases, a.duration, a.null_share, a.pair_share, a.engine)
     outputs.check_dir(a.out, "cases")
     ids = conceal.generate_cases(a.out, a.cases, duration=a.duration, seed=a.seed, null_share=a.null_share,
-                                 pair_share=a.pair_share, base=a.base)
+                                 pair_share=a.pair_share, base=a.base, engine=a.engine)
     print(f"wrote {len(ids)} cases to {a.out}/cases (answers in {a.out}/answers)")
 
 
 def _benchmark(a) -> None:
     from legged_badminton.sysid import benchmark
 
-    benchmark.check_case_set(a.dir)
-    res = benchmark.run(a.dir, a.nominal)
+    if a.merge:
+        res = benchmark.merge(a.dir)
+    else:
+        if len(a.dir) != 1:
+            raise ConfigError(f"benchmark: expected one case directory (several only with --merge), got {a.dir}")
+        shard = benchmark.parse_shard(a.shard)
+        benchmark.check_case_set(a.dir[0])
+        res = benchmark.run(a.dir[0], a.nominal, shard=shard)
     print(json.dumps(res["summary"], indent=1))
+
+
+def _baseline(a) -> None:
+    from legged_badminton.sysid import baseline, benchmark
+
+    benchmark.check_case_set(a.dir)
+    methods = ("mujoco-sysid", "fixed-structure") if a.method == "both" else (a.method,)
+    baseline.run(a.dir, methods, a.nominal, a.limit)
 
 
 def main(argv=None) -> int:
     a = _parser().parse_args(argv)
     try:
-        {"diagnose": _diagnose, "excite": _excite, "conceal": _conceal, "benchmark": _benchmark}[a.cmd](a)
+        {"diagnose": _diagnose, "excite": _excite, "conceal": _conceal, "benchmark": _benchmark,
+         "baseline": _baseline}[a.cmd](a)
     except LeggedBadmintonError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from legged_badminton.errors import ConfigError
 from legged_badminton.sysid.errors import CaseSetError
 from legged_badminton.sysid.outputs import check_dir, check_file, write_file
 from legged_badminton.sysid import diagnose as dg
@@ -60,9 +61,30 @@ def check_case_set(case_dir: str | Path) -> list[Path]:
     return cases
 
 
-def run(case_dir: str | Path, nominal: str = "ideal", log=print) -> dict:
+def parse_shard(text: str | None) -> tuple[int, int] | None:
+    """``K/N`` (1 <= K <= N): the K-th of N interleaved parts of the case list."""
+    if text is None:
+        return None
+    try:
+        k, n = (int(x) for x in text.split("/"))
+    except ValueError:
+        raise ConfigError(f"benchmark --shard: expected K/N (e.g. 1/2), got {text!r}") from None
+    if not 1 <= k <= n:
+        raise ConfigError(f"benchmark --shard: expected 1 <= K <= N, got {text!r}")
+    return k, n
+
+
+def _out_name(shard) -> str:
+    return "benchmark.json" if shard is None else f"benchmark-{shard[0]}-of-{shard[1]}.json"
+
+
+def run(case_dir: str | Path, nominal: str = "ideal", log=print, shard: tuple[int, int] | None = None) -> dict:
+    """Diagnose every case (or the ``shard`` (K, N): cases K-1, K-1+N, ...) and score it; writes
+    ``benchmark.json`` (a shard: ``benchmark-K-of-N.json``, merged by ``merge``)."""
     case_dir = Path(case_dir)
     cases = check_case_set(case_dir)
+    if shard is not None:
+        cases = cases[shard[0] - 1::shard[1]]
     spec = robot_spec("dynaarm")
     nom = nominal_model(spec, nominal)
     rows = []
@@ -93,18 +115,42 @@ def run(case_dir: str | Path, nominal: str = "ideal", log=print) -> dict:
                "retuned": [s["effect"] for s in rep.get("retuned", [])], "top1": top,
                "correct": bool((top in tnames) if truth else (top is None)),
                "all_found": sorted(tnames) == sorted(s["effect"] for s in found),
-               "base": ans.get("base", "ideal"), "nominal": nominal,
-               "param_errors": perr, "covered_2sigma": cover,
+               "base": ans.get("base", "ideal"), "engine": ans.get("engine", "mujoco-rk4"), "nominal": nominal,
+               "verdict": rep["verdict_kind"], "param_errors": perr, "covered_2sigma": cover,
                "gap_closed": gap, "seconds": round(elapsed, 1)}
         rows.append(row)
         log(json.dumps(row))
     summary = summarize(rows)
-    write_file(case_dir / "benchmark.json", json.dumps({"summary": summary, "rows": rows}, indent=1))
+    write_file(case_dir / _out_name(shard), json.dumps({"summary": summary, "rows": rows}, indent=1))
     return {"summary": summary, "rows": rows}
 
 
+def merge(case_dirs: list[str | Path]) -> dict:
+    """Rows of every benchmark shard file in ``case_dirs``, summarised together (``benchmark --merge``)."""
+    rows, seen = [], set()
+    for d in case_dirs:
+        files = sorted(Path(d).glob("benchmark-*-of-*.json")) or sorted(Path(d).glob("benchmark.json"))
+        if not files:
+            raise CaseSetError(f"benchmark --merge {d}: no benchmark.json or benchmark-K-of-N.json")
+        for f in files:
+            for r in json.loads(f.read_text())["rows"]:
+                key = (str(Path(d).resolve()), r["case"])
+                if key not in seen:
+                    seen.add(key)
+                    rows.append({**r, "set": Path(d).name})
+    return {"summary": summarize(rows), "rows": rows}
+
+
 def summarize(rows: list[dict]) -> dict:
-    """Benchmark metrics over per-case rows (also used to merge rows of runs split over processes)."""
+    """Benchmark metrics over per-case rows (also used to merge rows of runs split over processes), overall
+    and per truth engine (``by_engine``)."""
+    out = _metrics(rows)
+    engines = sorted({r.get("engine", "mujoco-rk4") for r in rows})
+    out["by_engine"] = {e: _metrics([r for r in rows if r.get("engine", "mujoco-rk4") == e]) for e in engines}
+    return out
+
+
+def _metrics(rows: list[dict]) -> dict:
     eff = [r for r in rows if r["truth"]]
     null = [r for r in rows if not r["truth"]]
     perr = [e for r in eff for e in r["param_errors"]]
@@ -118,4 +164,6 @@ def summarize(rows: list[dict]) -> dict:
             "median_gap_closed": float(np.median(gaps)) if gaps else None,
             "ci_coverage_2sigma": float(np.mean(cover)) if cover else None,
             "pair_cases_all_found": float(np.mean([r["all_found"] for r in pairs])) if pairs else None,
-            "median_seconds": float(np.median([r["seconds"] for r in rows])) if rows else None}
+            "median_seconds": float(np.median([r["seconds"] for r in rows])) if rows else None,
+            "verdicts": {k: {v: sum(r.get("verdict") == v for r in grp) for v in ("no_mismatch", "explained", "unexplained")}
+                         for k, grp in (("null", null), ("effect", eff))}}

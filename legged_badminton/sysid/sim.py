@@ -58,6 +58,8 @@ class Nominal:
     present: tuple[str, ...] = ()  # effects the nominal already contains (never reported as missing)
     sat: np.ndarray | None = None  # DC-motor law: stall torque [N·m] (None: constant clamp only)
     omega_lim: np.ndarray | None = None  # DC-motor law: no-load speed [rad/s]
+    kp: np.ndarray | None = None  # the actuator config's gains (the replay uses the recording's)
+    kd: np.ndarray | None = None
 
 
 def _dynaarm_spec() -> RobotSpec:
@@ -87,10 +89,10 @@ def _default_gains(names) -> tuple[np.ndarray, np.ndarray]:
     return res.kp.astype(float), res.kd.astype(float)
 
 
-def _project_actuators(names):
+def _project_actuators(names, groups=None):
     from legged_badminton.actuators import dynaarm, resolve_actuators
 
-    return resolve_actuators({"arm": dynaarm()}, list(names))
+    return resolve_actuators({"arm": dynaarm()} if groups is None else groups, list(names))
 
 
 ROBOTS = {"dynaarm": _dynaarm_spec}
@@ -116,7 +118,13 @@ def nominal_model(spec: RobotSpec, kind: str) -> Nominal:
 def _project_nominal(spec: RobotSpec) -> Nominal:
     """The arm as the training env simulates it: the project's DynaArm actuator config (friction, joint damping,
     armature, DC-motor torque-speed clamp, belt ratio)."""
-    res = _project_actuators(spec.joint_names)
+    return nominal_from_groups(spec, None)
+
+
+def nominal_from_groups(spec: RobotSpec, groups) -> Nominal:
+    """The nominal of actuator groups (``{name: ActuatorGroupCfg}``, e.g. after ``apply_actuator_override``; None:
+    the project's DynaArm config) with their gains: (friction, joint damping, armature, DC-motor clamp, belt)."""
+    res = _project_actuators(spec.joint_names, groups)
     el = spec.joint_names.index(spec.belt_pair[1]) if spec.belt_pair else None
     ratio = float(res.belt_ratio[el]) if el is not None and res.belt_driver[el] >= 0 else 0.0
     present = tuple(n for n, on in (("coulomb_friction", np.any(res.friction > 0)),
@@ -124,9 +132,10 @@ def _project_nominal(spec: RobotSpec) -> Nominal:
                                     ("armature", np.any(res.armature > 0)),
                                     ("torque_limit", True),
                                     ("belt_coupling", ratio != 0.0)) if on)
-    return Nominal("project", res.friction.astype(float), res.joint_damping.astype(float),
-                   res.armature.astype(float), res.tau_lim.astype(float), ratio, present,
-                   sat=res.tau_sat.astype(float), omega_lim=res.omega_lim.astype(float))
+    return Nominal("project" if groups is None else "groups", res.friction.astype(float),
+                   res.joint_damping.astype(float), res.armature.astype(float), res.tau_lim.astype(float), ratio,
+                   present, sat=res.tau_sat.astype(float), omega_lim=res.omega_lim.astype(float),
+                   kp=res.kp.astype(float), kd=res.kd.astype(float))
 
 
 def null_params(n_worlds: int, n_joints: int) -> dict[str, np.ndarray]:
