@@ -27,6 +27,9 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--popsize", type=int, default=8, help="CMA-ES population (parallel worlds per window)")
     d.add_argument("--top-k", type=int, default=3, help="screened effects confirmed by output-error fits")
     d.add_argument("--polish-iters", type=int, default=2, help="Levenberg-Marquardt iterations after CMA-ES")
+    d.add_argument("--screen", default=None, choices=["cv", "split"],
+                   help="screen: cv (cross-validated over the recording, output-error visibility; default) or split "
+                        "(the former training/held-out torque-share screen)")
     d.add_argument("--export-config", default=None, metavar="PATH",
                    help="write the identified effects as an actuator config override (.json) for the training env "
                         "(RobotCfg.actuator_override); diagnose with --nominal project to feed training")
@@ -55,6 +58,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--nominal", default="ideal", choices=["ideal", "project"])
     b.add_argument("--shard", default=None, metavar="K/N", help="only every N-th case from the K-th (parallel runs)")
     b.add_argument("--merge", action="store_true", help="summarise the shard files of the directories, run nothing")
+    b.add_argument("--screen", default=None, choices=["cv", "split"], help="as for diagnose")
     bl = sub.add_parser("baseline", help="mujoco.sysid with the true structure, and a fixed-structure fit, on DIR")
     bl.add_argument("dir")
     bl.add_argument("--method", default="both", choices=["both", "mujoco-sysid", "fixed-structure"])
@@ -78,7 +82,8 @@ def _diagnose(a) -> None:
     if a.export_config is not None:
         outputs.check_file(a.export_config, what="--export-config")
     diag = diagnose.diagnose(rec, spec, nom, generations=a.generations, popsize=a.popsize, top_k=a.top_k,
-                             polish_iters=a.polish_iters, log=lambda m: print(m, file=sys.stderr))
+                             polish_iters=a.polish_iters, log=lambda m: print(m, file=sys.stderr),
+                             screen_mode=a.screen or diagnose.SCREEN_MODE)
     rep = report.write(diag, a.out, a.real, a.nominal)
     print(f"{rep['verdict']}; report in {a.out}")
     if a.export_config is not None:
@@ -136,7 +141,7 @@ def _benchmark(a) -> None:
             raise ConfigError(f"benchmark: expected one case directory (several only with --merge), got {a.dir}")
         shard = benchmark.parse_shard(a.shard)
         benchmark.check_case_set(a.dir[0])
-        res = benchmark.run(a.dir[0], a.nominal, shard=shard)
+        res = benchmark.run(a.dir[0], a.nominal, shard=shard, screen_mode=a.screen)
     print(json.dumps(res["summary"], indent=1))
 
 

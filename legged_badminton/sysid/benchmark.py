@@ -78,7 +78,8 @@ def _out_name(shard) -> str:
     return "benchmark.json" if shard is None else f"benchmark-{shard[0]}-of-{shard[1]}.json"
 
 
-def run(case_dir: str | Path, nominal: str = "ideal", log=print, shard: tuple[int, int] | None = None) -> dict:
+def run(case_dir: str | Path, nominal: str = "ideal", log=print, shard: tuple[int, int] | None = None,
+        screen_mode: str | None = None) -> dict:
     """Diagnose every case (or the ``shard`` (K, N): cases K-1, K-1+N, ...) and score it; writes
     ``benchmark.json`` (a shard: ``benchmark-K-of-N.json``, merged by ``merge``)."""
     case_dir = Path(case_dir)
@@ -91,7 +92,7 @@ def run(case_dir: str | Path, nominal: str = "ideal", log=print, shard: tuple[in
     for c in cases:
         t0 = time.time()
         rec = recording.load(c, spec.joint_names)
-        diag = dg.diagnose(rec, spec, nom, log=lambda *a: None)
+        diag = dg.diagnose(rec, spec, nom, log=lambda *a: None, screen_mode=screen_mode or dg.SCREEN_MODE)
         rep = report.write(diag, case_dir / "reports" / c.stem, str(c), nominal)
         elapsed = time.time() - t0
         ans = json.loads((case_dir / "answers" / f"{c.stem}.json").read_text())  # read only for scoring
@@ -116,7 +117,7 @@ def run(case_dir: str | Path, nominal: str = "ideal", log=print, shard: tuple[in
                "correct": bool((top in tnames) if truth else (top is None)),
                "all_found": sorted(tnames) == sorted(s["effect"] for s in found),
                "base": ans.get("base", "ideal"), "engine": ans.get("engine", "mujoco-rk4"), "nominal": nominal,
-               "verdict": rep["verdict_kind"], "param_errors": perr, "covered_2sigma": cover,
+               "verdict": rep["verdict_kind"], "screen": screen_mode or dg.SCREEN_MODE, "param_errors": perr, "covered_2sigma": cover,
                "gap_closed": gap, "seconds": round(elapsed, 1)}
         rows.append(row)
         log(json.dumps(row))

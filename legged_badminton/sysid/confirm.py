@@ -39,6 +39,7 @@ class FitRecord:
     over: dict = field(default_factory=dict)  # pairs: evidence over each rival and reduced pair
     evidence_over_single: Evidence | None = None  # pairs: the weakest of ``over``
     pair_passed: bool = False
+    replaces: tuple | None = None  # (effect, partner): the selected hypothesis with effect replaced by partner
 
     @property
     def label(self) -> str:
@@ -86,18 +87,20 @@ def make_windows(data: Data, residual: np.ndarray, log=print) -> Windows:
     log(f"nominal replay: {len(ev['train'])} train / {len(ev['heldout'])} held-out windows of {ev_len:g} s")
     fit_err0 = window_errors(data, replay_windows(data, [{}], fit_starts, n_fit), fit_starts)[0]
     norm = np.mean(fit_err0, axis=0) + 1e-12
-    # numerical floor: the nominal's own time-discretisation error on the evaluation windows (held-out and
-    # training, in one batched replay). The replay integrator is first order, so err(h) ~ 2 (q_h - q_h/2)
-    # (Richardson); a spurious extra term can at most absorb this much of the error.
+    # numerical floor: the nominal's own time-discretisation error. The replay integrator is first order, so
+    # err(h) ~ 2 (q_h - q_h/2) (Richardson); a spurious extra term can at most absorb this much of the error.
+    # numerical floor on the held-out and the training evaluation windows (one batched replay per substep
+    # count); it varies 100-fold between windows (holds vs. fast swings), so each window gets its own
     st, st_tr = ev["heldout"], ev["train"]
     nh = len(st)
-    q1 = replay_windows(data, [{}], np.concatenate([st, st_tr]), n_ev)[0]
-    q2 = replay_windows(data, [{}], np.concatenate([st, st_tr]), n_ev, substep_factor=2)[0]
+    both = np.concatenate([st, st_tr])
+    q1 = replay_windows(data, [{}], both, n_ev)[0]
+    q2 = replay_windows(data, [{}], both, n_ev, substep_factor=2)[0]
     fl = np.mean((2 * (q1 - q2)) ** 2, axis=1)  # (W, J)
-    q_h, floor_w = q1[:nh], fl[:nh]
+    q_h, q_tr, floor_w, floor_tr = q1[:nh], q1[nh:], fl[:nh], fl[nh:]
     log(f"numerical floor of the nominal replay: RMSE {np.sqrt(np.mean(floor_w)):.2e} rad")
-    base_err = {"heldout": window_errors(data, q_h[None], st)[0], "train": window_errors(data, q1[None, nh:], st_tr)[0]}
-    return Windows(fit_starts, n_fit, ev, n_ev, q_h, floor_w, base_err, norm, fl[nh:], q1[nh:])
+    base_err = {"heldout": window_errors(data, q_h[None], st)[0], "train": window_errors(data, q_tr[None], st_tr)[0]}
+    return Windows(fit_starts, n_fit, ev, n_ev, q_h, floor_w, base_err, norm, floor_tr, q_tr)
 
 
 class Fitter:
@@ -142,6 +145,21 @@ class Fitter:
             polish(hyps, res, self._resid, iters=self.polish_iters)
         return [FitRecord(hyp=h, **r) for h, r in zip(hyps, res)]
 
+    def rank_seeds(self, names: list[str], base: dict | None = None, screens: dict | None = None,
+                   log=print) -> list[str]:
+        """``names`` ordered by how much their screen seed, added to ``base`` (fitted effects kept), lowers the
+        output error on the fitting windows (one batched replay): the equation error proposes, the replay
+        checks where the seed points. Ties keep the screen's order."""
+        if len(names) <= 1:
+            return list(names)
+        hyps = [self.hypothesis([n], screens=screens) for n in names]
+        sets = [{**(base or {}), **h.decode(h.encode(h.seed))} for h in hyps] + [dict(base or {})]
+        cost = self._cost(list(enumerate(sets)))
+        gain = cost[-1] - cost[:-1]
+        log("seed check (output-error gain on the fitting windows): "
+            + ", ".join(f"{n} {g:.3g}" for n, g in zip(names, gain)))
+        return [names[i] for i in sorted(range(len(names)), key=lambda i: (-gain[i], i))]
+
     def evaluate(self, param_sets: list[dict], splits=("heldout",)) -> dict:
         """Window errors per split and the trajectories (``q_<split>``)."""
         out = {}
@@ -162,6 +180,36 @@ class Fitter:
             r.err_heldout, r.q_heldout = ev["heldout"][i], ev["q_heldout"][i]
             r.score = oe_score(r.err_heldout, w.base_err["heldout"])
             r.evidence = evidence(w.base_err["heldout"], r.err_heldout, w.floor_w, w.q_nominal, r.q_heldout)
+
+    def refine(self, rec: FitRecord, q_train: np.ndarray, iters: int = 3, extra: int = 4) -> FitRecord:
+        """Levenberg-Marquardt from the fit's optimum on its fitting windows plus the ``extra`` half-second
+        training windows where it still misses most (error over floor, from its training replay ``q_train``):
+        a fit whose error is left where the residual points is moved there. Returns a new record (scored)."""
+        w, data = self.win, self.data
+        st, n = w.eval_starts["train"], w.n_ev
+        half = n // 2
+        real = measured(data, st, n)
+        starts, ratio = [], []
+        for i, k0 in enumerate(st):
+            for h0 in (0, half):
+                e = np.mean((q_train[i, h0:h0 + half] - real[i, h0:h0 + half]) ** 2, axis=0)
+                ratio.append(float(np.max(e / (w.floor_train[i] + w.floor_joint + 1e-30))))
+                starts.append(int(k0 + h0))
+        worst = [starts[i] for i in np.argsort(ratio)[::-1][:extra]]
+        fit_st = np.array(sorted(set(w.fit_starts.tolist()) | set(worst)), dtype=int)
+        n_fit = w.n_fit
+        real_fit = measured(data, fit_st, n_fit)
+
+        def resid(batch):
+            q = replay_windows(data, [p for _, p in batch], fit_st, n_fit)
+            return ((q - real_fit[None]) / np.sqrt(w.norm)).reshape(len(batch), len(fit_st), -1)
+
+        res = [{"x": np.asarray(rec.x, float).copy(), "params": rec.params, "cost": rec.cost}]
+        polish([rec.hyp], res, resid, iters=iters)
+        new = dataclasses.replace(rec, params=res[0]["params"], x=res[0]["x"], cost=res[0]["cost"],
+                                  std=res[0]["std"], corr=res[0]["corr"], coords=res[0]["coords"])
+        self.score([new])
+        return new
 
     # -- segment cross-validation ----------------------------------------------------------------------
     def segment_cv(self, fits: dict[str, FitRecord], thin: list[str]) -> dict[str, Evidence]:

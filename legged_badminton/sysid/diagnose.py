@@ -35,10 +35,12 @@ from legged_badminton.sysid.screen import Screen, screen
 from legged_badminton.sysid.select import (confounds, contribution_order, fit_pairs, fit_partners,  # noqa: F401
                                            plan_pairs, prefer_simpler, select_pair, select_single)
 from legged_badminton.sysid.sim import Nominal, RobotSpec
-from legged_badminton.sysid.verdict import Verdict, decide
+from legged_badminton.sysid.evidence import left_over
+from legged_badminton.sysid.verdict import WITHIN, Verdict, decide
 
 TOP_K = 3
-SCREEN_MODE = "split"  # "cv": cross-validated output-error visibility; "split": the former torque-share screen
+POOL = 6  # screened effects whose seeds are checked in the replay before the top k are fitted
+SCREEN_MODE = "cv"  # "cv": cross-validated output-error visibility; "split": the former torque-share screen
 
 
 @dataclass
@@ -70,7 +72,10 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
         fx.EFFECTS, key=lambda n: -scr.effects[n].score)[:5]))
     fitter = Fitter(data, scr, win, ee, generations, popsize, polish_iters)
     fits: dict[str, FitRecord] = {}
-    singles = [fitter.hypothesis([c]) for c in scr.candidates(top_k)]
+    pool = scr.candidates(POOL if scr.cv else top_k)
+    if scr.cv:
+        pool = fitter.rank_seeds(pool, log=log)
+    singles = [fitter.hypothesis([c]) for c in pool[:top_k]]
     if singles:
         log(f"fitting {[h.label() for h in singles]} by CMA-ES ({generations} generations x {popsize})")
         for r in fitter.fit(singles):
@@ -104,64 +109,46 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
     chosen = prefer_simpler(fits, selected_label, partners, win.floor_w, log)
     if chosen != selected_label:
         selected_label = ref = chosen
-    return _result(data, scr, win, fitter, fits, labels + partners, selected_label, ref)
+    q_train = _refine(fitter, fits, selected_label, log)
+    return _result(data, scr, win, fitter, fits, labels + partners, selected_label, ref, q_train)
+
+
+def _refine(fitter: Fitter, fits: dict[str, FitRecord], label: str | None, log=print):
+    """The selected fit's training replay; if it leaves more than the verdict's margin over the floor, a
+    Levenberg-Marquardt refinement that adds the training windows it misses most (kept when the held-out
+    error falls). Returns the final fit's training replay (None: the nominal's)."""
+    if not label:
+        return None
+    win, f = fitter.win, fits[label]
+    tr = fitter.evaluate([f.params], ("train",))
+    left = max(left_over(f.err_heldout, win.floor_w), left_over(tr["train"][0], win.floor_train))
+    if left <= WITHIN:
+        return tr["q_train"][0]
+    new = fitter.refine(f, tr["q_train"][0])
+    if new.err_heldout.mean() < f.err_heldout.mean():
+        log(f"refined {label} on the training windows it missed most: held-out RMSE "
+            f"{np.sqrt(f.err_heldout.mean()):.2e} -> {np.sqrt(new.err_heldout.mean()):.2e}")
+        fits[label] = new
+        return fitter.evaluate([new.params], ("train",))["q_train"][0]
+    return tr["q_train"][0]
 
 
 def _result(data: Data, scr: Screen, win: Windows, fitter: Fitter, fits: dict[str, FitRecord], labels: list,
-            selected_label: str | None, ref: str | None) -> Diagnosis:
+            selected_label: str | None, ref: str | None, q_train: np.ndarray | None) -> Diagnosis:
     spec = data.spec
-    J = data.n_joints
-    present = set(data.nominal.present)
-    hyps_out = []
-    for n in fx.EFFECTS:
-        e = scr.effects[n]
-        joints = [spec.joint_names[j] for j in e.joints] if fx.LIB[n].per_joint else _robot_joints(spec, n)
-        f = fits.get(n)
-        item = {"effect": n, "joints": joints, "in_nominal": n in present, "screen_score": round(e.score, 5),
-                "score": round(f.score, 4) if f else None,
-                "evidence": {k: (round(v, 9) if isinstance(v, float) else v) for k, v in f.evidence.to_dict().items()}
-                if f else None}
-        hyps_out.append(item)
-    hyps_out.sort(key=lambda h: (-(h["evidence"]["gain"] if h["evidence"] else -np.inf), -h["screen_score"]))
-    selected, retuned = [], []
-    final_params: dict = {}
-    if selected_label:
-        f = fits[selected_label]
-        final_params = f.params
-        for eff in contribution_order(f):
-            joints = f.hyp.effects[eff]
-            jn = [spec.joint_names[j] for j in joints] if fx.LIB[eff].per_joint else _robot_joints(spec, eff)
-            params = {}
-            for p, v in f.params[eff].items():
-                std = f.std[eff][p]
-                if fx.LIB[eff].per_joint:
-                    params[p] = {spec.joint_names[j]: {"value": float(v[j]), "std": float(std[j])} for j in joints}
-                else:
-                    params[p] = {"value": float(v), "std": float(std)}
-            # evidence: a single's own test; for the second of a pair (or both, when no single passed alone)
-            # the pair's test against the single fits
-            single_ok = eff == ref and fits[eff].evidence.passed
-            ev = fits[eff].evidence if single_ok else (f.evidence_over_single or f.evidence)
-            item = {"effect": eff, "joints": jn, "params": params, "evidence": ev.to_dict()}
-            # an effect the nominal already has is not missing: its parameter was off (reported separately)
-            (retuned if eff in present else selected).append(item)
+    selected, retuned = _selected_items(data, fits, selected_label, ref)
     conf = confounds(fits, labels, selected_label, spec.joint_names, win.floor_w)
     # training-split errors of the final model (the nominal's come with the windows)
     if selected_label:
-        tr = fitter.evaluate([final_params], ("train",))
-        tr_err, q_tr = tr["train"][0], tr["q_train"][0]
+        q_tr = q_train
+        tr_err = window_errors(data, q_tr[None], win.eval_starts["train"])[0]
     else:
         tr_err, q_tr = win.base_err["train"], win.q_nominal_train
     base_err = win.base_err
     fitted_err = {"heldout": fits[selected_label].err_heldout if selected_label else win.base_err["heldout"],
                   "train": tr_err}
-    rmse = {}
-    for which, errs in (("nominal", base_err), ("fitted", fitted_err)):
-        rmse[which] = {}
-        for s_ in ("train", "heldout"):
-            per = np.sqrt(np.mean(errs[s_], axis=0))
-            rmse[which][s_] = {**{spec.joint_names[j]: float(per[j]) for j in range(J)},
-                               "overall": float(np.sqrt(np.mean(errs[s_])))}
+    rmse = {which: {s_: _rmse(errs[s_], spec.joint_names) for s_ in ("train", "heldout")}
+            for which, errs in (("nominal", base_err), ("fitted", fitted_err))}
     # traces for plots: held-out windows, real / nominal / fitted
     st, n_ev = win.eval_starts["heldout"], win.n_ev
     qf = fits[selected_label].q_heldout if selected_label else win.q_nominal
@@ -171,14 +158,62 @@ def _result(data: Data, scr: Screen, win: Windows, fitter: Fitter, fits: dict[st
              "eval_window": n_ev * data.dt, "heldout_starts": st.tolist(),
              "train_starts": win.eval_starts["train"].tolist(), "fit_starts": win.fit_starts.tolist()}
     floor_out = {"rmse": float(np.sqrt(win.floor)),
-                 "per_joint": {spec.joint_names[j]: float(np.sqrt(np.mean(win.floor_w[:, j]))) for j in range(J)},
+                 "per_joint": {n: float(np.sqrt(np.mean(win.floor_w[:, j]))) for j, n in enumerate(spec.joint_names)},
                  "method": "2·(q_h − q_h/2): Richardson estimate of the nominal replay's first-order time-step error"}
     names = [s_["effect"] for s_ in selected] + [f"{s_['effect']} (re-tuned)" for s_ in retuned]
     verdict = decide(data, names, rmse, {"nominal": base_err, "fitted": fitted_err},
                      {"heldout": win.floor_w, "train": win.floor_train},
                      {"heldout": (st, n_ev, qf), "train": (win.eval_starts["train"], n_ev, q_tr)})
-    return Diagnosis(scr, hyps_out, selected, rmse, conf, split, fits, data, traces, floor_out, retuned, signatures,
-                     verdict)
+    return Diagnosis(scr, _hypotheses(data, scr, fits), selected, rmse, conf, split, fits, data, traces, floor_out,
+                     retuned, signatures, verdict)
+
+
+def _rmse(err: np.ndarray, names) -> dict:
+    per = np.sqrt(np.mean(err, axis=0))
+    return {**{n: float(per[j]) for j, n in enumerate(names)}, "overall": float(np.sqrt(np.mean(err)))}
+
+
+def _hypotheses(data: Data, scr: Screen, fits: dict[str, FitRecord]) -> list[dict]:
+    """Every effect, ranked by held-out evidence where fitted, else by the screen."""
+    spec, present = data.spec, set(data.nominal.present)
+    out = []
+    for n in fx.EFFECTS:
+        e = scr.effects[n]
+        joints = [spec.joint_names[j] for j in e.joints] if fx.LIB[n].per_joint else _robot_joints(spec, n)
+        f = fits.get(n)
+        out.append({"effect": n, "joints": joints, "in_nominal": n in present, "screen_score": round(e.score, 5),
+                    "score": round(f.score, 4) if f else None,
+                    "evidence": {k: (round(v, 9) if isinstance(v, float) else v)
+                                 for k, v in f.evidence.to_dict().items()} if f else None})
+    out.sort(key=lambda h: (-(h["evidence"]["gain"] if h["evidence"] else -np.inf), -h["screen_score"]))
+    return out
+
+
+def _selected_items(data: Data, fits: dict[str, FitRecord], selected_label: str | None, ref: str | None):
+    """The selected fit's effects as report items: missing ones, and those the nominal already has (re-tuned)."""
+    spec, present = data.spec, set(data.nominal.present)
+    selected, retuned = [], []
+    if not selected_label:
+        return selected, retuned
+    f = fits[selected_label]
+    for eff in contribution_order(f):
+        joints = f.hyp.effects[eff]
+        jn = [spec.joint_names[j] for j in joints] if fx.LIB[eff].per_joint else _robot_joints(spec, eff)
+        params = {}
+        for p, v in f.params[eff].items():
+            std = f.std[eff][p]
+            if fx.LIB[eff].per_joint:
+                params[p] = {spec.joint_names[j]: {"value": float(v[j]), "std": float(std[j])} for j in joints}
+            else:
+                params[p] = {"value": float(v), "std": float(std)}
+        # evidence: a single's own test; for the second of a pair (or both, when no single passed alone) the
+        # pair's test against the single fits
+        single_ok = eff == ref and fits[eff].evidence.passed
+        ev = fits[eff].evidence if single_ok else (f.evidence_over_single or f.evidence)
+        item = {"effect": eff, "joints": jn, "params": params, "evidence": ev.to_dict()}
+        # an effect the nominal already has is not missing: its parameter was off (reported separately)
+        (retuned if eff in present else selected).append(item)
+    return selected, retuned
 
 
 def _signatures(data: Data, st: np.ndarray, n: int, q_nom: np.ndarray, q_fit: np.ndarray, floor_w: np.ndarray) -> dict:

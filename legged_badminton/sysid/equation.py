@@ -103,9 +103,14 @@ def equation_error(data: Data) -> EquationError:
     dt = data.dt
     v, acc = central(data.q, dt)
     # zero-phase 4th-order Butterworth low-pass (forward-backward): the second difference of q carries
-    # blue encoder noise that a short smoother leaves in; the same filter goes on every column
+    # blue encoder noise that a short smoother leaves in; the same filter goes on every column. Even (mirror)
+    # padding: the default odd extension reflects about the first and last sample, so one noisy end sample of
+    # q'' offsets the whole pad and leaves a transient of the size of the noise in the first and last
+    # experiments (4.8 N·m RMS on the shoulder flexion of an 8 s null recording, 0.02 N·m without noise),
+    # which swamped every signature on the heavy joints
     bb, aa = butter(2, min(SCREEN_CUTOFF * 2 * dt, 0.9))
-    sm = lambda a: filtfilt(bb, aa, a, axis=0, padlen=min(3 * max(len(aa), len(bb)) * 10, len(a) - 1))  # noqa: E731
+    sm = lambda a: filtfilt(bb, aa, a, axis=0, padtype="even",  # noqa: E731
+                            padlen=min(3 * max(len(aa), len(bb)) * 10, len(a) - 1))
     qc = data.rec.q_cmd
     if data.delay is not None and np.any(data.delay > 0):
         qc = np.stack([delayed(data, qc[:, j], data.delay[j]) for j in range(qc.shape[1])], axis=1)

@@ -95,7 +95,8 @@ def _markdown(rep: dict) -> str:
     if rep["confounds"]:
         L += ["", "## Confounded pairs", ""]
         for c in rep["confounds"]:
-            what = f"scores {c['scores']}" if "scores" in c else f"{c['params'][0]} ~ {c['params'][1]}, ρ = {c['corr']}"
+            what = (f"scores {c['scores']}" if "scores" in c else
+                    "; ".join(f"{a} ~ {b}, ρ = {r}" for a, b, r in c["params"]))
             L.append(f"- {c['effects'][0]} vs {c['effects'][1]} ({c['kind']}; {what}): {c['advice']}. "
                      f"Command file: `{c['separate']}`")
             for k, f in c.get("fits", {}).items():

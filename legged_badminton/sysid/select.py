@@ -61,7 +61,9 @@ def plan_pairs(fx_: Fitter, fits: dict[str, FitRecord], labels: list[str], ref: 
         return None
     anchor = ref or useful[0]
     scr2 = screen(given(fx_.data, fits[anchor].params), floor=w.floor_joint if fx_.scr.cv else None)
-    second = scr2.candidates(2, exclude=(anchor,))
+    second = scr2.candidates(5 if scr2.cv else 2, exclude=(anchor,))
+    if scr2.cv:  # the seeds of the second screen, added to the anchor's fit, checked in the replay
+        second = fx_.rank_seeds(second, base=fits[anchor].params, screens={n: scr2 for n in second}, log=log)[:2]
     log(f"screen of what {anchor} leaves: {[(n, round(scr2.effects[n].score, 4)) for n in second]}")
     # an effect the second screen proposes takes its joints and seed from that screen (the residual the
     # anchor leaves), not from its single fit, which had to mimic the anchor's effect as well
@@ -139,31 +141,40 @@ def select_pair(fits: dict[str, FitRecord], pair_labels: list[str], late: list[s
 
 
 def fit_partners(fx_: Fitter, fits: dict[str, FitRecord], selected: str | None, log=print) -> list[str]:
-    """Fit, alone, each confusable partner (``effects.LIB[e].confusable``) of a selected effect that was not
-    fitted yet, on the selected effect's joints: two explanations that fit the held-out data alike must both
-    be seen to be reported as a confound (a kd scale answered for viscous damping, with damping never tried,
-    would name one and hide the other). Returns the new labels."""
+    """Fit the selected hypothesis with each of its effects replaced by that effect's confusable partner
+    (``effects.LIB[e].confusable``), the other effects kept at their fitted values as the seed, the partner on
+    the replaced effect's joints: two explanations that fit the held-out data alike must both be seen to be
+    reported as a confound (a kd scale answered for viscous damping, with damping never tried, would name one
+    and hide the other). Returns the new labels (already fitted ones are not fitted again)."""
     if not selected:
         return []
     sel = fits[selected]
-    hyps = []
+    hyps, swapped = [], []
     for eff, joints in sel.hyp.effects.items():
         for p in fx.LIB[eff].confusable:
-            if p in fits or p in sel.hyp.effects or any(h.label() == p for h in hyps):
+            if p in sel.hyp.effects:
                 continue
-            h = fx_.hypothesis([p])
+            effs = [p if e == eff else e for e in sel.hyp.effects]
+            if "+".join(effs) in fits or any(h.label() == "+".join(effs) for h in hyps):
+                continue
+            h = fx_.hypothesis(effs, seed_from={e: sel.params[e] for e in effs if e != p})
+            for e in effs:
+                if e != p:
+                    h.effects[e] = list(sel.hyp.effects[e])
             if fx.LIB[p].per_joint:
                 js = list(joints) if joints else list(h.effects[p])
                 if not js:
                     continue
                 h.effects[p] = js
             hyps.append(h)
+            swapped.append((eff, p))
     if not hyps:
         return []
-    log(f"fitting the confusable partners {[h.label() for h in hyps]} of {selected}")
+    log(f"fitting {[h.label() for h in hyps]}: {selected} with an effect replaced by its confusable partner")
     recs = fx_.fit(hyps)
     fx_.score(recs)
-    for r in recs:
+    for r, sw in zip(recs, swapped):
+        r.replaces = sw
         fits[r.label] = r
         log(f"  {r.label}: held-out RMSE {r.evidence.rmse_base:.2e} -> {r.evidence.rmse_hyp:.2e}, "
             f"log-ratio LCB {r.evidence.log_ratio_lcb:.2f} vs log 2: {'pass' if r.evidence.passed else 'fail'}")
@@ -173,8 +184,8 @@ def fit_partners(fx_: Fitter, fits: dict[str, FitRecord], selected: str | None, 
 def prefer_simpler(fits: dict[str, FitRecord], selected: str | None, rivals: list[str], floor_w: np.ndarray,
                    log=print) -> str | None:
     """A passing rival with fewer parameters that the held-out data cannot tell apart from the selected
-    single replaces it (parsimony, as among the first singles)."""
-    if not selected or "+" in selected:
+    hypothesis replaces it (parsimony, as among the first singles)."""
+    if not selected:
         return selected
     ties = [k for k in rivals if fits[k].evidence.passed and _n_par(fits[k]) < _n_par(fits[selected])
             and indistinguishable(fits[k].err_heldout, fits[selected].err_heldout, floor_w)[0]]
@@ -215,35 +226,52 @@ def _separate_cmd(a: str, b: str, joints: list[str]) -> str:
 
 def confounds(fits: dict[str, FitRecord], labels: list, selected_label: str | None, joint_names,
               floor_w: np.ndarray) -> list:
-    """Confounded pairs, each with both fits and the experiment that separates them (``excite --separate``):
-    (a) rival single hypotheses of the selected effect whose held-out errors are not significantly different
-    (paired t of the floor-regularised log MSE over held-out windows) while both pass; (b) inside the selected
-    fit, parameters whose estimates are strongly correlated (|ρ| > 0.9 in the sandwich covariance)."""
+    """Confounded explanations, each with both fits and the experiment that separates them (``excite
+    --separate``): (a) rival hypotheses of the selected one (single rivals of its effects, and the selected
+    hypothesis with an effect replaced by its confusable partner) whose held-out errors are not significantly
+    different (paired t of the floor-regularised log MSE over held-out windows) while both pass; (b) inside the
+    selected fit, parameters whose estimates are strongly correlated (|ρ| > 0.9 in the sandwich covariance),
+    one entry per pair of effects."""
     out = []
+    if not selected_label:
+        return out
+    top = selected_label.split("+")
     good = [k for k in labels if k in fits and fits[k].evidence.passed]
-    top = selected_label.split("+") if selected_label else []
-    for i, a in enumerate(good):
-        for b in good[i + 1:]:
-            if a not in top and b not in top:
-                continue  # only rivals of the selected effects matter
-            same, tstat = indistinguishable(fits[a].err_heldout, fits[b].err_heldout, floor_w)
-            if same:
-                js = sorted({joint_names[j] for k in (a, b) for j in fits[k].hyp.effects[k]},
-                            key=list(joint_names).index)
-                out.append({"effects": [a, b], "kind": "held-out evidence indistinguishable",
-                            "scores": [round(fits[a].score, 4), round(fits[b].score, 4)], "t": round(tstat, 3),
-                            "fits": {k: _summary(fits[k], joint_names) for k in (a, b)},
-                            "advice": advice(a, b), "separate": _separate_cmd(a, b, js)})
-    if selected_label and fits[selected_label].corr is not None:
-        f = fits[selected_label]
+    pairs = [(a, b, a, b) for i, a in enumerate(good) for b in good[i + 1:] if "+" not in a + b and (a in top or b in top)]
+    for k in good:  # partner-substituted hypotheses against the selected one
+        rep = fits[k].replaces
+        if rep and k != selected_label and selected_label in fits:
+            pairs.append((selected_label, k, rep[0], rep[1]))
+        elif rep and k == selected_label:  # parsimony took the substitute: compare with what it replaced
+            orig = "+".join(rep[0] if e == rep[1] else e for e in k.split("+"))
+            if orig in fits and fits[orig].evidence.passed:
+                pairs.append((orig, k, rep[0], rep[1]))
+    seen = set()
+    for a, b, ea, eb in pairs:
+        if (a, b) in seen:
+            continue
+        seen.add((a, b))
+        same, tstat = indistinguishable(fits[a].err_heldout, fits[b].err_heldout, floor_w)
+        if same:
+            js = sorted({joint_names[j] for k, e in ((a, ea), (b, eb)) for j in fits[k].hyp.effects.get(e, [])},
+                        key=list(joint_names).index)
+            out.append({"effects": [ea, eb], "hypotheses": [a, b], "kind": "held-out evidence indistinguishable",
+                        "scores": [round(fits[a].score, 4), round(fits[b].score, 4)], "t": round(tstat, 3),
+                        "fits": {k: _summary(fits[k], joint_names) for k in (a, b)},
+                        "advice": advice(ea, eb), "separate": _separate_cmd(ea, eb, js)})
+    f = fits[selected_label]
+    if f.corr is not None:
         c, co = f.corr, f.coords
         name = lambda k: f"{co[k][0]}.{co[k][1]}" + (f"[{joint_names[co[k][2]]}]" if co[k][2] is not None else "")  # noqa: E731
+        grouped: dict = {}
         for i in range(len(co)):
             for j in range(i + 1, len(co)):
                 if abs(c[i, j]) > 0.9:
-                    js = [joint_names[co[k][2]] for k in (i, j) if co[k][2] is not None]
-                    out.append({"effects": [co[i][0], co[j][0]], "kind": "parameter correlation",
-                                "params": [name(i), name(j)], "corr": round(float(c[i, j]), 3),
-                                "advice": advice(co[i][0], co[j][0]),
-                                "separate": _separate_cmd(co[i][0], co[j][0], sorted(set(js)))})
+                    g = grouped.setdefault((co[i][0], co[j][0]), {"params": [], "joints": set()})
+                    g["params"].append([name(i), name(j), round(float(c[i, j]), 3)])
+                    g["joints"].update(joint_names[co[k][2]] for k in (i, j) if co[k][2] is not None)
+        for (ea, eb), g in grouped.items():
+            out.append({"effects": [ea, eb], "kind": "parameter correlation", "params": g["params"],
+                        "advice": advice(ea, eb),
+                        "separate": _separate_cmd(ea, eb, sorted(g["joints"], key=list(joint_names).index))})
     return out

@@ -52,13 +52,15 @@ def _where(data, splits: dict, top: int = 3) -> dict:
     joints = [{"joint": names[j], "over_floor": round(float(per_joint[j]), 2)}
               for j in np.argsort(per_joint)[::-1] if per_joint[j] > WITHIN]
     rows = []
-    for split, (st, n, q, e, f) in splits.items():
+    fj = fl.mean(axis=0)  # a window's ratio is taken against at least the joint's mean floor: a joint at rest
+    for split, (st, n, q, e, f) in splits.items():  # has a near-zero floor of its own
         for w, k0 in enumerate(st):
-            j = int(np.argmax(e[w] / (f[w] + 1e-30)))
+            ratio = e[w] / (np.maximum(f[w], fj) + 1e-30)
+            j = int(np.argmax(ratio))
             rows.append({"split": split, "t_start": round(float(data.rec.t[k0]), 2),
                          "t_end": round(float(data.rec.t[min(k0 + n, len(data.rec.t) - 1)]), 2),
                          "experiment": int(data.seg[k0 + n // 2]), "joint": names[j],
-                         "over_floor": round(float(e[w, j] / (f[w, j] + 1e-30)), 2)})
+                         "over_floor": round(float(ratio[j]), 2)})
     rows.sort(key=lambda r: -r["over_floor"])
     windows = [r for r in rows[:top] if r["over_floor"] > WITHIN]
     # frequency bands and motion conditions of the output error q_fit - q over all windows

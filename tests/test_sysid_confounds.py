@@ -1,0 +1,66 @@
+"""Confounds: rival explanations that fit the held-out data alike are reported with both fits and the command
+that writes the separating experiment; the simpler one is taken (parsimony)."""
+
+import numpy as np
+
+from legged_badminton.sysid.confirm import FitRecord
+from legged_badminton.sysid.evidence import evidence
+from legged_badminton.sysid.fit import Hypothesis
+from legged_badminton.sysid.select import confounds, prefer_simpler
+
+NAMES = ("SH_ROT", "SH_FLE", "EL_FLE", "FA_ROT", "WRIST_1", "WRIST_2")
+
+
+def _rec(effects: dict, err: np.ndarray, base: np.ndarray, floor: np.ndarray, replaces=None, corr=None):
+    h = Hypothesis(effects, 6)
+    params = {}
+    for e, js in effects.items():
+        if e == "gain_mismatch":
+            params[e] = {"kp_scale": np.ones(6), "kd_scale": np.where(np.isin(np.arange(6), js), 1.3, 1.0)}
+        elif e == "viscous_damping":
+            params[e] = {"damping": np.where(np.isin(np.arange(6), js), 6.0, 0.0)}
+        else:
+            params[e] = {"mass": 1.0}
+    r = FitRecord(hyp=h, params=params, std={}, cost=0.0, x=np.zeros(len(h.coords())), corr=corr,
+                  coords=[(e, p, j) for e, p, j, _, _ in h.coords()] if corr is not None else None,
+                  err_heldout=err, evidence=evidence(base, err, floor), replaces=replaces)
+    return r
+
+
+def test_pair_with_a_confusable_partner_is_reported_and_the_simpler_taken():
+    rng = np.random.default_rng(0)
+    W = 8
+    floor = np.full((W, 6), 1e-9)
+    base = np.full((W, 6), 1e-5)
+    e1 = 1e-9 * rng.uniform(1.0, 1.5, (W, 6))
+    e2 = e1 * rng.uniform(0.95, 1.05, (W, 6))  # the same held-out errors within noise
+    fits = {"payload_mass+gain_mismatch": _rec({"payload_mass": [], "gain_mismatch": [2]}, e1, base, floor),
+            "payload_mass+viscous_damping": _rec({"payload_mass": [], "viscous_damping": [2]}, e2, base, floor,
+                                                 replaces=("gain_mismatch", "viscous_damping"))}
+    sel = prefer_simpler(fits, "payload_mass+gain_mismatch", ["payload_mass+viscous_damping"], floor, log=lambda m: None)
+    assert sel == "payload_mass+viscous_damping"  # 2 parameters instead of 3, indistinguishable
+    conf = confounds(fits, list(fits), sel, NAMES, floor)
+    c = [x for x in conf if x["kind"] == "held-out evidence indistinguishable"]
+    assert len(c) == 1 and set(c[0]["effects"]) == {"gain_mismatch", "viscous_damping"}
+    assert set(c[0]["fits"]) == set(fits)
+    assert "excite --separate gain_mismatch,viscous_damping --joints EL_FLE" in c[0]["separate"]
+    assert "feed-forward" in c[0]["advice"]
+    # separable data: no confound, the better fit stays
+    fits["payload_mass+viscous_damping"].err_heldout = e1 * 30
+    fits["payload_mass+viscous_damping"].evidence = evidence(base, e1 * 30, floor)
+    assert prefer_simpler(fits, "payload_mass+gain_mismatch", ["payload_mass+viscous_damping"], floor,
+                          log=lambda m: None) == "payload_mass+gain_mismatch"
+
+
+def test_parameter_correlations_are_grouped_per_pair_of_effects():
+    W = 6
+    floor = np.full((W, 6), 1e-9)
+    base = np.full((W, 6), 1e-5)
+    corr = np.eye(4)
+    corr[0, 2] = corr[2, 0] = 0.95  # kp[SH_FLE] ~ kd[SH_FLE]
+    corr[1, 3] = corr[3, 1] = -0.97  # kp[EL_FLE] ~ kd[EL_FLE]
+    f = _rec({"gain_mismatch": [1, 2]}, np.full((W, 6), 2e-9), base, floor, corr=corr)
+    conf = confounds({"gain_mismatch": f}, ["gain_mismatch"], "gain_mismatch", NAMES, floor)
+    assert len(conf) == 1 and conf[0]["kind"] == "parameter correlation" and len(conf[0]["params"]) == 2
+    assert conf[0]["separate"].endswith("--separate gain_mismatch,gain_mismatch --joints SH_FLE,EL_FLE "
+                                        "--out separate_gain_mismatch_gain_mismatch.npz")
