@@ -1,14 +1,19 @@
 """Evaluation of a trained policy with the project's own metrics.
 
 ``evaluate_policy(env, policy, num_steps)`` rolls the deterministic policy and collects the per-swing reach errors
-that the reach task reports (``env.swing_results()``); the success criterion is the task's ``success_radius``
+that the swing command records (``env.command('swing').swing_results()``); the success criterion is its ``success_radius``
 (0.1 m) at the commanded time.
-CLI: ``python -m legged_badminton.evaluate --task anymal_reach [--load_run R] [--num_envs N] [--steps S]``.
+CLI: ``python -m legged_badminton.evaluate --task anymal_reach [--load_run R] [--num_envs N] [--steps S] [--out F]``
+(or ``lb-evaluate``): stdout carries the metrics as JSON and nothing else (progress and model printouts go to
+stderr); undefined metrics (no swing) are ``null``; ``--out`` is checked before the evaluation and written
+atomically.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import math
 import sys
 
 import torch
@@ -16,56 +21,137 @@ import torch
 
 @torch.inference_mode()
 def evaluate_policy(env, policy, num_steps: int, on_step=None) -> dict:
-    errors, terminated, episodes = [], 0, 0
+    """Roll the (deterministic) policy for ``num_steps`` control steps. Per swing (the swing command's records):
+    success at Level I (sweet spot within ``success_radius`` of the true target at T) and, where the task perceives,
+    Level II (that error plus the perception error at T, the paper's criterion); racket velocity and face errors;
+    falls; and the arm current's constraint (steps above its limit), where the task has one."""
+    rows: dict[str, list] = {}
+    terminated, episodes, over, steps_counted = 0, 0, 0, 0
+    swing = env.command("swing") if "swing" in env.command_manager else None
+    limit = _current_limit(env)
     obs = env.get_observations()
     for i in range(num_steps):
         obs, _, dones, extras = env.step(policy(obs))
-        if hasattr(env, "swing_results"):
-            errors.append(env.swing_results().flatten().cpu())
+        if swing is not None:
+            for k, v in swing.swing_results().items():
+                rows.setdefault(k, []).append(v.cpu())
+        if limit is not None:
+            over += int((env.arm_current > limit).sum())
+            steps_counted += env.num_envs
         terminated += int((dones & ~extras["time_outs"]).sum())
         episodes += int(dones.sum())
         if on_step is not None:
             on_step(i, env)
-    e = torch.cat(errors) if errors else torch.zeros(0)
-    radius = env.cfg.task.get("success_radius", 0.1) if isinstance(env.cfg.task, dict) else 0.1
-    return {
+    r = {k: torch.cat(v) for k, v in rows.items()} if rows else {}
+    e = r.get("position_error", torch.zeros(0))
+    radius = swing.cfg.success_radius if swing is not None else 0.1
+    out = {
         "swings": int(e.numel()),
-        "success_rate": float((e < radius).float().mean()) if e.numel() else float("nan"),
-        "reach_error_mean": float(e.mean()) if e.numel() else float("nan"),
+        "success_rate": _mean(e < radius),
+        "reach_error_mean": _mean(e),
         "reach_error_median": float(e.median()) if e.numel() else float("nan"),
-        "episodes_ended": episodes,
-        "falls": terminated,
-        "steps": num_steps,
-        "num_envs": env.num_envs,
     }
+    if e.numel():
+        pe = r["perception_error"]
+        if swing.source is not None and swing.source.estimate() is not None:
+            out["success_rate_level2"] = _mean(e + pe < radius)
+            out["perception_error_median"] = float(pe[torch.isfinite(pe)].median()) if torch.isfinite(pe).any() \
+                else float("nan")
+            out["perception_estimate_rate"] = _mean(torch.isfinite(pe))
+        out["velocity_error_mean"] = _mean(r["velocity_error"])
+        out["normal_angle_deg_mean"] = _mean(torch.rad2deg(r["normal_angle"]))
+        out["commanded_speed_mean"] = _mean(r["target_vel"].norm(dim=-1))
+        out["racket_speed_mean"] = _mean(r["ee_vel"].norm(dim=-1))
+    if limit is not None:
+        out["arm_current_over_limit_rate"] = over / max(steps_counted, 1)
+    out.update({"episodes_ended": episodes, "falls": terminated,
+                "fall_rate": terminated / episodes if episodes else float("nan"),
+                "steps": num_steps, "num_envs": env.num_envs})
+    return out
+
+
+def _mean(x: torch.Tensor) -> float:
+    return float(x.float().mean()) if x.numel() else float("nan")
+
+
+def _current_limit(env) -> float | None:
+    """The arm current's limit of the task's constraint (A), if it has one."""
+    term = (env.cfg.constraints or {}).get("arm_current")
+    return None if term is None else float(term.limit)
+
+
+def set_ground_truth_command(env_cfg) -> None:
+    """Level I: every shuttle command of the task gives the true interception (``perception="ground_truth"``)."""
+    import dataclasses
+
+    from legged_badminton.envs.badminton.shuttle_command import ShuttleCommandCfg
+    from legged_badminton.errors import ConfigError
+
+    names = [k for k, c in env_cfg.commands.items() if isinstance(c, ShuttleCommandCfg)]
+    if not names:
+        raise ConfigError("--ground_truth_command: this task has no shuttle command (its command is already the truth)")
+    for k in names:
+        env_cfg.commands[k] = dataclasses.replace(env_cfg.commands[k], perception="ground_truth")
+
+
+def json_safe(metrics: dict) -> dict:
+    """Non-finite floats become None (JSON null): ``NaN`` is not JSON and breaks strict parsers."""
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in metrics.items()}
 
 
 def main(argv=None):
-    from legged_badminton.utils.cli import build_cfgs, find_checkpoint, make_parser
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if any(a == "--suite" or a.startswith("--suite=") for a in argv):  # the paper suite has its own options
+        from legged_badminton.evaluation.cli import main as suite_main
 
-    p = make_parser("Evaluate a trained policy (deterministic actions).")
-    p.add_argument("--steps", type=int, default=1000)
-    p.add_argument("--out", help="write the metrics as JSON here")
+        return suite_main(argv)
+    from legged_badminton.rl.loading import build_env, build_runner, choose_checkpoint
+    from legged_badminton.utils.atomic import atomic_write_text, check_output_file
+    from legged_badminton.utils.cli import add_flag, build_cfgs, cli_notes, int_in, make_parser
+    from legged_badminton.utils.progress import configure_warp_output, note, step_bar
+
+    p = make_parser("Evaluate a trained policy (deterministic actions).", "evaluate",
+                    prog="python -m legged_badminton.evaluate")
+    add_flag(p, "--steps", type=int_in(1), default=1000, help="control steps to evaluate")
+    add_flag(p, "--out", help="also write the metrics as JSON to this file")
+    add_flag(p, "--ground_truth_command", action="store_true",
+             help="the policy is told the true interception from the launch on (the paper's Level I) instead of "
+                  "what its perception estimates")
     args = p.parse_args(argv)
-    spec, env_cfg, train_cfg, device = build_cfgs(args)
-    from rsl_rl.runners import OnPolicyRunner
-
-    ckpt = find_checkpoint(args.logs_root, train_cfg.experiment_name, train_cfg.load_run, train_cfg.checkpoint)
-    env_cfg.domain_rand.push_interval_s = None
-    env = spec.env_class(env_cfg, device=device, headless=True)
-    runner = OnPolicyRunner(env, train_cfg.to_rsl_rl(), None, device=device)
-    runner.load(str(ckpt), map_location=device)
-    metrics = evaluate_policy(env, runner.get_inference_policy(device), args.steps)
-    metrics["checkpoint"] = str(ckpt)
+    configure_warp_output(args.verbose)
+    for line in cli_notes(args):
+        note(f"[evaluate] {line}")
+    out = check_output_file(args.out, "--out") if args.out else None
+    # stdout is the JSON result only: rsl-rl's model printouts and anything else go to stderr meanwhile
+    with contextlib.redirect_stdout(sys.stderr):
+        spec, env_cfg, train_cfg, device = build_cfgs(args)
+        ckpt_path, ckpt = choose_checkpoint(args.logs_root, spec.name, train_cfg, lambda m: note(f"[evaluate] {m}"))
+        note(f"[evaluate] checkpoint {ckpt_path} (iteration {ckpt['iter']})")
+        env_cfg.domain_rand.push_interval_s = None
+        if args.ground_truth_command:
+            set_ground_truth_command(env_cfg)
+        env = build_env(spec, env_cfg, device, "[evaluate]")
+        runner = build_runner(env, spec.name, train_cfg, device)
+        runner.load_checkpoint(ckpt_path, ckpt)
+        with step_bar(args.steps, "[evaluate]") as bar:
+            metrics = evaluate_policy(env, runner.get_inference_policy(device), args.steps,
+                                      on_step=lambda i, e: bar.update(1))
+    metrics["checkpoint"] = str(ckpt_path)
     metrics["seed"] = env_cfg.seed
-    print(json.dumps(metrics, indent=2))
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(metrics, f, indent=2)
+    metrics["command"] = "ground_truth" if args.ground_truth_command else "perceived"
+    metrics = json_safe(metrics)
+    text = json.dumps(metrics, indent=2, allow_nan=False)
+    if out is not None:
+        atomic_write_text(out, text + "\n")
+    print(text)
     return metrics
 
 
-if __name__ == "__main__":
+def cli(argv=None) -> int:
     from legged_badminton.utils.cli import run_cli
 
-    sys.exit(run_cli(main))
+    return run_cli(main, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(cli())
