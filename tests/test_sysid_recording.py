@@ -72,3 +72,31 @@ def test_cli_missing_file_and_unknown_robot(tmp_path, capsys):
     assert main(["diagnose", "--real", str(tmp_path / "r.npz"), "--robot", "r2d2", "--out", str(tmp_path / "o")]) == 2
     assert "unknown robot 'r2d2'" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("value,fixed", [(np.array(True), True), (np.array(1), True), (np.array("true"), True),
+                                         (np.array("True"), True), (np.array(b"1"), True), (np.array(1.0), True)])
+def test_fixed_base_true_spellings_load(tmp_path, value, fixed):
+    d = _rec()
+    d["fixed_base"] = value
+    np.savez(tmp_path / "r.npz", **d)
+    assert recording.load(tmp_path / "r.npz", NAMES).fixed_base is fixed
+
+
+@pytest.mark.parametrize("value,needle", [
+    (np.array(False), "expected True (the tool replays a fixed-base arm)"),
+    (np.array("False"), "expected True (the tool replays a fixed-base arm)"),  # bool(np.array('False')) is True
+    (np.array("false"), "expected True (the tool replays a fixed-base arm)"),
+    (np.array(0), "expected True (the tool replays a fixed-base arm)"),
+    (np.array("yes"), "expected True/False (or 1/0, 'true'/'false'), got 'yes'"),
+    (np.array(2), "expected True/False (or 1/0, 'true'/'false'), got 2"),
+    (np.array([True, True]), "expected a scalar bool, got shape (2,)"),
+])
+def test_fixed_base_parsed_strictly(tmp_path, value, needle):
+    d = _rec()
+    d["fixed_base"] = value
+    np.savez(tmp_path / "r.npz", **d)
+    with pytest.raises(InputError) as ei:
+        recording.load(tmp_path / "r.npz", NAMES)
+    msg = str(ei.value)
+    assert needle in msg and "'fixed_base'" in msg and str(tmp_path / "r.npz") in msg

@@ -2,7 +2,7 @@
 
 Required: ``t`` (T,) s strictly increasing, ``joint_names`` (J,) str, ``q`` (T,J) rad, ``q_cmd`` (T,J) rad.
 Optional: ``qd``, ``qd_cmd``, ``tau`` (T,J); ``segment`` (T,) int; ``kp``, ``kd`` (J,); ``robot`` str;
-``fixed_base`` bool. Every problem raises RecordingError (an InputError) naming the file, the field, what was expected and got.
+``fixed_base`` bool (True/False, 1/0 or the strings true/false; anything else is an error). Every problem raises RecordingError (an InputError) naming the file, the field, what was expected and got.
 """
 
 from __future__ import annotations
@@ -134,7 +134,7 @@ def from_arrays(data: dict, where: str = "recording", robot_joints: tuple[str, .
     rec_robot = str(data["robot"]) if "robot" in data else (robot or "dynaarm")
     if robot is not None and rec_robot != robot:
         raise RecordingError(f"{where}: field 'robot': recording is for robot {rec_robot!r}, expected {robot!r}")
-    fixed = bool(data["fixed_base"]) if "fixed_base" in data else True
+    fixed = _bool(data["fixed_base"], where, "fixed_base") if "fixed_base" in data else True
     if not fixed:
         raise RecordingError(f"{where}: field 'fixed_base': expected True (the tool replays a fixed-base arm), got False")
     dt = np.diff(t)
@@ -164,6 +164,29 @@ def from_arrays(data: dict, where: str = "recording", robot_joints: tuple[str, .
                     qd_cmd=arrays.get("qd_cmd"), tau=arrays.get("tau"), segment=seg, kp=arrays.get("kp"),
                     kd=arrays.get("kd"), robot=rec_robot, fixed_base=fixed)
     return rec.reorder(robot_joints) if robot_joints is not None else rec
+
+
+_TRUE, _FALSE = ("true", "1"), ("false", "0")
+
+
+def _bool(a, where: str, name: str) -> bool:
+    """A scalar flag, strictly: a bool, the integers 0/1 or the strings 'true'/'false'/'0'/'1' (any case).
+    ``bool(np.array('False'))`` is True, so a string is never cast."""
+    a = np.asarray(a)
+    if a.shape != ():
+        raise RecordingError(f"{where}: field '{name}': expected a scalar bool, got shape {a.shape}")
+    v = a.item()
+    if isinstance(v, bytes):
+        v = v.decode("utf-8", "replace")
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, int) and v in (0, 1):
+        return bool(v)
+    if isinstance(v, float) and v in (0.0, 1.0):
+        return bool(v)
+    if isinstance(v, str) and v.strip().lower() in _TRUE + _FALSE:
+        return v.strip().lower() in _TRUE
+    raise RecordingError(f"{where}: field '{name}': expected True/False (or 1/0, 'true'/'false'), got {v!r}")
 
 
 def _float(a, where: str, name: str) -> np.ndarray:
