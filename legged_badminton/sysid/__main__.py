@@ -6,64 +6,64 @@ Every input and output path is checked before any computation; every problem is 
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 
 from legged_badminton.errors import ConfigError, LeggedBadmintonError
+from legged_badminton.utils.cli import SEED, Parser, add_flag
 
 
-def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m legged_badminton.sysid",
-                                 description="Sim-to-real diagnosis: locate the mismatch, name the missing effect, fit it.")
+def _parser() -> Parser:
+    ap = Parser(prog="python -m legged_badminton.sysid",
+                description="Sim-to-real diagnosis: locate the mismatch, name the missing effect, fit it.")
     sub = ap.add_subparsers(dest="cmd", required=True)
     d = sub.add_parser("diagnose", help="diagnose a real recording against the nominal model")
-    d.add_argument("--real", required=True, help="recording .npz (format: docs/sysid.md)")
-    d.add_argument("--robot", default="dynaarm")
-    d.add_argument("--nominal", default="ideal", choices=["ideal", "project"],
-                   help="ideal: rigid body + ideal PD; project: the training env's actuator model")
-    d.add_argument("--out", required=True, help="report directory (new, empty, or an earlier report of this tool)")
-    d.add_argument("--generations", type=int, default=8, help="CMA-ES generations per fit (default 8)")
-    d.add_argument("--popsize", type=int, default=8, help="CMA-ES population (parallel worlds per window)")
-    d.add_argument("--top-k", type=int, default=3, help="screened effects confirmed by output-error fits")
-    d.add_argument("--polish-iters", type=int, default=2, help="Levenberg-Marquardt iterations after CMA-ES")
-    d.add_argument("--screen", default=None, choices=["cv", "split"],
-                   help="screen: cv (cross-validated over the recording, output-error visibility; default) or split "
-                        "(the former training/held-out torque-share screen)")
-    d.add_argument("--export-config", default=None, metavar="PATH",
-                   help="write the identified effects as an actuator config override (.json) for the training env "
-                        "(RobotCfg.actuator_override); diagnose with --nominal project to feed training")
+    add_flag(d, "--real", required=True, help="recording .npz (format: docs/sysid.md)")
+    add_flag(d, "--robot", default="dynaarm")
+    add_flag(d, "--nominal", default="ideal", choices=["ideal", "project"],
+             help="ideal: rigid body + ideal PD; project: the training env's actuator model")
+    add_flag(d, "--out", required=True, help="report directory (new, empty, or an earlier report of this tool)")
+    add_flag(d, "--generations", type=int, default=8, help="CMA-ES generations per fit (default 8)")
+    add_flag(d, "--popsize", type=int, default=8, help="CMA-ES population (parallel worlds per window)")
+    add_flag(d, "--top_k", type=int, default=3, help="screened effects confirmed by output-error fits")
+    add_flag(d, "--polish_iters", type=int, default=2, help="Levenberg-Marquardt iterations after CMA-ES")
+    add_flag(d, "--screen", default=None, choices=["cv", "split"],
+             help="screen: cv (cross-validated over the recording, output-error visibility; default) or split "
+                  "(the former training/held-out torque-share screen)")
+    add_flag(d, "--export_config", default=None, metavar="PATH",
+             help="write the identified effects as an actuator config override (.json) for the training env "
+                  "(RobotCfg.actuator_override); diagnose with --nominal project to feed training")
     e = sub.add_parser("excite", help="write an excitation command recording")
-    e.add_argument("--out", required=True, help="command file (.npz)")
-    e.add_argument("--robot", default="dynaarm")
-    e.add_argument("--duration", type=float, default=60.0)
-    e.add_argument("--seed", type=int, default=0)
-    e.add_argument("--separate", default=None, metavar="A,B",
-                   help="write the experiment that separates two confounded effects (names as in the report)")
-    e.add_argument("--joints", default=None, help="with --separate: comma-separated joints to excite (default all)")
+    add_flag(e, "--out", required=True, help="command file (.npz)")
+    add_flag(e, "--robot", default="dynaarm")
+    add_flag(e, "--duration", type=float, default=60.0)
+    add_flag(e, "--seed", type=SEED, default=0, help="random seed, in [0, 2^32)")
+    add_flag(e, "--separate", default=None, metavar="A,B",
+             help="write the experiment that separates two confounded effects (names as in the report)")
+    add_flag(e, "--joints", default=None, help="with --separate: comma-separated joints to excite (default all)")
     c = sub.add_parser("conceal", help="write concealed 'real' recordings + separate answer files")
-    c.add_argument("--cases", type=int, required=True)
-    c.add_argument("--out", required=True, help="case directory (new, empty, or an earlier case set)")
-    c.add_argument("--duration", type=float, default=20.0)
-    c.add_argument("--seed", type=int, default=0)
-    c.add_argument("--base", default="ideal", choices=["ideal", "project"],
-                   help="nominal the truth is built on (project: the training env's arm; diagnose with the same --nominal)")
-    c.add_argument("--engine", default="mujoco-rk4", choices=["mujoco-rk4", "independent"],
-                   help="truth simulator (docs/sysid.md): mujoco-rk4 (C MuJoCo RK4, effects in MuJoCo's joint fields, "
-                        "excite's commands) or independent (own integrator, hard friction, own effects and motions)")
-    c.add_argument("--null-share", type=float, default=0.2, help="probability of a case with no hidden effect")
-    c.add_argument("--pair-share", type=float, default=0.2, help="probability of a case with two hidden effects")
+    add_flag(c, "--cases", type=int, required=True)
+    add_flag(c, "--out", required=True, help="case directory (new, empty, or an earlier case set)")
+    add_flag(c, "--duration", type=float, default=20.0)
+    add_flag(c, "--seed", type=SEED, default=0, help="random seed, in [0, 2^32)")
+    add_flag(c, "--base", default="ideal", choices=["ideal", "project"],
+             help="nominal the truth is built on (project: the training env's arm; diagnose with the same --nominal)")
+    add_flag(c, "--engine", default="mujoco-rk4", choices=["mujoco-rk4", "independent"],
+             help="truth simulator (docs/sysid.md): mujoco-rk4 (C MuJoCo RK4, effects in MuJoCo's joint fields, "
+                  "excite's commands) or independent (own integrator, hard friction, own effects and motions)")
+    add_flag(c, "--null_share", type=float, default=0.2, help="probability of a case with no hidden effect")
+    add_flag(c, "--pair_share", type=float, default=0.2, help="probability of a case with two hidden effects")
     b = sub.add_parser("benchmark", help="run diagnose on every concealed case in DIR and score it")
     b.add_argument("dir", nargs="+", help="case directory (with --merge: one or more)")
-    b.add_argument("--nominal", default="ideal", choices=["ideal", "project"])
-    b.add_argument("--shard", default=None, metavar="K/N", help="only every N-th case from the K-th (parallel runs)")
-    b.add_argument("--merge", action="store_true", help="summarise the shard files of the directories, run nothing")
-    b.add_argument("--screen", default=None, choices=["cv", "split"], help="as for diagnose")
+    add_flag(b, "--nominal", default="ideal", choices=["ideal", "project"])
+    add_flag(b, "--shard", default=None, metavar="K/N", help="only every N-th case from the K-th (parallel runs)")
+    add_flag(b, "--merge", action="store_true", help="summarise the shard files of the directories, run nothing")
+    add_flag(b, "--screen", default=None, choices=["cv", "split"], help="as for diagnose")
     bl = sub.add_parser("baseline", help="mujoco.sysid with the true structure, and a fixed-structure fit, on DIR")
     bl.add_argument("dir")
-    bl.add_argument("--method", default="both", choices=["both", "mujoco-sysid", "fixed-structure"])
-    bl.add_argument("--nominal", default="ideal", choices=["ideal", "project"])
-    bl.add_argument("--limit", type=int, default=None, help="only the first N cases")
+    add_flag(bl, "--method", default="both", choices=["both", "mujoco-sysid", "fixed-structure"])
+    add_flag(bl, "--nominal", default="ideal", choices=["ideal", "project"])
+    add_flag(bl, "--limit", type=int, default=None, help="only the first N cases")
     return ap
 
 
@@ -72,7 +72,7 @@ def _diagnose(a) -> None:
     from legged_badminton.sysid.sim import nominal_model, robot_spec
 
     for name, v, lo in (("generations", a.generations, 1), ("popsize", a.popsize, 4), ("top-k", a.top_k, 1),
-                        ("polish-iters", a.polish_iters, 0)):
+                  ("polish-iters", a.polish_iters, 0)):
         if v < lo:
             raise ConfigError(f"--{name}: expected >= {lo}, got {v}")
     spec = robot_spec(a.robot)
