@@ -7,6 +7,21 @@ import pytest
 os.environ.setdefault("WARP_QUIET", "1")
 
 
+def pytest_addoption(parser):
+    parser.addoption("--runslow", action="store_true",
+                     help="also run the tests marked slow (minutes each on a CPU; not in CI, see docs/sysid.md)")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests marked ``slow`` are skipped unless ``--runslow``: the suite stays within CI's time budget."""
+    if config.getoption("--runslow"):
+        return
+    skip = pytest.mark.skip(reason="slow: run with --runslow")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)
+
+
 def small_reach_cfg(num_envs=2, **swing):
     """anymal_reach config shrunk for tests: few envs, flat-ish floor, no pushes; ``swing`` overrides fields of the
     swing command's config."""

@@ -3,6 +3,7 @@ few fast moves, none of them held out) has no held-out evidence on the split; le
 folds over the training experiments where its fit acts must supply it."""
 
 import numpy as np
+import pytest
 
 from legged_badminton.sysid import diagnose as dg
 from legged_badminton.sysid import excite, recording
@@ -10,6 +11,7 @@ from legged_badminton.sysid.conceal import TruthSim
 from legged_badminton.sysid.sim import nominal_model, robot_spec
 
 
+@pytest.mark.slow  # ~110 s on a CPU: python -m pytest --runslow (docs/sysid.md)
 def test_limit_acting_only_in_training_experiments_is_found_by_segment_cv(tmp_path, monkeypatch):
     spec = robot_spec("dynaarm")
     c = excite.generate(spec, duration=12.0, seed=3)

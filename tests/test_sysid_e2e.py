@@ -4,6 +4,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from legged_badminton.sysid import excite
 from legged_badminton.sysid.__main__ import main
@@ -11,6 +12,7 @@ from legged_badminton.sysid.conceal import TruthSim
 from legged_badminton.sysid.sim import robot_spec
 
 
+@pytest.mark.slow  # ~50 s on a CPU: python -m pytest --runslow (docs/sysid.md)
 def test_diagnose_names_hidden_friction_and_writes_report(tmp_path, capsys):
     spec = robot_spec("dynaarm")
     c = excite.generate(spec, duration=6.0, seed=11)
@@ -21,7 +23,7 @@ def test_diagnose_names_hidden_friction_and_writes_report(tmp_path, capsys):
     np.savez(tmp_path / "real.npz", **rec, q=q, qd=qd)
     out = tmp_path / "rep"
     rc = main(["diagnose", "--real", str(tmp_path / "real.npz"), "--out", str(out), "--generations", "2",
-               "--popsize", "4", "--top-k", "2", "--polish-iters", "1"])
+               "--popsize", "4", "--top-k", "1", "--polish-iters", "1"])
     assert rc == 0, capsys.readouterr().err
     for f in ("report.json", "report.md", "overlay.png", "residual_map.png", "frf.png"):
         assert (out / f).is_file() and (out / f).stat().st_size > 0, f

@@ -89,15 +89,49 @@ def _replay_rmse(rec, spec, groups) -> float:
     return float(np.sqrt(np.mean(err)))
 
 
-def test_exported_config_replays_the_recording_better_than_the_nominal(tmp_path, capsys):
-    spec = robot_spec("dynaarm")
-    c = excite.generate(spec, duration=6.0, seed=4)
-    # the real arm: the training config's arm with more friction and damping on the shoulder and elbow
-    effects = {"viscous_damping": {"damping": np.array([0.0, 3.0, 2.0, 0.0, 0.0, 0.0])},
-               "coulomb_friction": {"friction": np.array([0.0, 2.0, 1.5, 0.0, 0.0, 0.0])}}
+# the real arm: the training config's arm with more friction and damping on the shoulder and elbow
+DAMPING = np.array([0.0, 3.0, 2.0, 0.0, 0.0, 0.0])
+FRICTION = np.array([0.0, 2.0, 1.5, 0.0, 0.0, 0.0])
+
+
+def _real(tmp_path, spec, duration):
+    c = excite.generate(spec, duration=duration, seed=4)
+    effects = {"viscous_damping": {"damping": DAMPING}, "coulomb_friction": {"friction": FRICTION}}
     q, qd, _ = TruthSim(spec, effects, base=nominal_model(spec, "project")).run(
         c["t"], c["q_cmd"], np.zeros_like(c["q_cmd"]), spec.kp, spec.kd, np.random.default_rng(4))
     np.savez(tmp_path / "real.npz", **c, q=q, qd=qd)
+
+
+def test_export_of_identified_effects_feeds_the_env_groups(tmp_path):
+    """The export half of the loop without a diagnosis (fast): report items with the true extra friction and
+    damping -> actuator_override -> JSON -> load -> the env's groups -> a replay that tracks the recording
+    better than the training config; an inexpressible effect is listed, not applied."""
+    from legged_badminton.sysid.export import actuator_override
+
+    spec = robot_spec("dynaarm")
+    _real(tmp_path, spec, 6.0)
+    rec = recording.load(tmp_path / "real.npz", spec.joint_names)
+    data = sd.prepare(rec, spec, nominal_model(spec, "project"))
+    per = lambda a: {spec.joint_names[j]: {"value": float(a[j]), "std": 0.01} for j in (1, 2)}  # noqa: E731
+    items = [{"effect": "viscous_damping", "params": {"damping": per(DAMPING)}},
+             {"effect": "coulomb_friction", "params": {"friction": per(FRICTION)}},
+             {"effect": "actuation_delay", "params": {"delay": {"value": 0.002, "std": 0.0}}}]
+    rep = {"recording": "real.npz", "nominal": "project", "verdict": "explained",
+           "rmse": {k: {"heldout": {"overall": 1e-3}} for k in ("nominal", "fitted")}}
+    ov = actuator_override(items, data, rep)
+    assert [x["effect"] for x in ov.not_applied] == ["actuation_delay"]
+    (tmp_path / "ov.json").write_text(ov.to_json())
+    loaded = load_actuator_override(tmp_path / "ov.json")
+    assert set(loaded.values) == {"friction", "joint_damping"} and set(loaded.values["friction"]) == {"SH_FLE", "EL_FLE"}
+    groups = {"arm": dynaarm()}
+    before, after = _replay_rmse(rec, spec, groups), _replay_rmse(rec, spec, apply_actuator_override(groups, loaded))
+    assert after < 0.5 * before, (before, after, loaded.values)
+
+
+@pytest.mark.slow  # ~130 s on a CPU: the diagnosis half of the loop; python -m pytest --runslow (docs/sysid.md)
+def test_exported_config_replays_the_recording_better_than_the_nominal(tmp_path, capsys):
+    spec = robot_spec("dynaarm")
+    _real(tmp_path, spec, 6.0)
     ov_path = tmp_path / "arm_override.json"
     rc = main(["diagnose", "--real", str(tmp_path / "real.npz"), "--nominal", "project", "--out",
                str(tmp_path / "rep"), "--export-config", str(ov_path), "--generations", "3", "--popsize", "6",
