@@ -1,13 +1,13 @@
 """Report directory: report.json, report.md and PNG plots (time overlays, joint x time residual map, FRF).
 
-Written into a temporary directory that is renamed into place at the end, so a failure leaves nothing.
+Every file is staged under a temporary name in the report directory and renamed into place at the end
+(``outputs.OutputDir``), so a failure leaves nothing half-written; an existing directory is only ever one of
+this tool's own reports (checked by ``outputs.check_dir`` before any computation) and is never deleted.
 """
 
 from __future__ import annotations
 
 import json
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -15,19 +15,20 @@ from scipy.signal import csd, welch
 
 from legged_badminton.sysid.diagnose import Diagnosis
 from legged_badminton.sysid.locate import locate
+from legged_badminton.sysid.outputs import TOOL, OutputDir
 
 
 def build(diag: Diagnosis, real_path: str, nominal: str) -> dict:
     d = diag.data
     names = d.spec.joint_names
-    loc = locate(d.rec.t, diag.screen["residual"], d.q, d.qd, d.qdd, names)
+    loc = locate(d.rec.t, diag.screen.residual, d.q, d.qd, d.qdd, names)
     return {
+        "tool": TOOL,
         "recording": str(real_path), "robot": d.spec.name, "nominal": nominal,
         "nominal_effects_present": list(d.nominal.present),
         "mismatch": loc["mismatch"], "conditions": loc["conditions"], "bands": loc["bands"],
         "hypotheses": diag.hypotheses, "selected": diag.selected,
-        "verdict": ("no significant missing effect" if not diag.selected else
-                    "missing: " + ", ".join(s["effect"] for s in diag.selected)),
+        "verdict": diag.verdict.text, "verdict_kind": diag.verdict.kind, "verdict_detail": diag.verdict.to_dict(),
         "retuned": diag.retuned, "confounds": diag.confounds, "rmse": diag.rmse, "split": diag.split,
         "numerical_floor": diag.floor, "signature_after_fit": diag.signatures,
         "decision_rule": ("held-out windows where the hypothesis' replay differs from the base's by more than the"
@@ -48,6 +49,23 @@ def _markdown(rep: dict) -> str:
          f"**Verdict: {rep['verdict']}.**", ""]
     fl = rep["numerical_floor"]
     L += [f"Numerical floor of the nominal replay (time-step error, Richardson): RMSE {fl['rmse']:.2e} rad.", ""]
+    vd = rep["verdict_detail"]
+    of = vd["over_floor"]
+    L += [f"Error relative to the floor (pooled MSE / floor, leave-one-window-out minimum): nominal "
+          f"{of['nominal']['heldout']:.1f}x held-out, {of['nominal']['train']:.1f}x training; fitted "
+          f"{of['fitted']['heldout']:.1f}x held-out, {of['fitted']['train']:.1f}x training (a complete model leaves "
+          "about 1x; up to 2x cannot be told from numerics).", ""]
+    if vd["where"]:
+        w = vd["where"]
+        L += ["## Where the unexplained mismatch sits", ""]
+        L += [f"- joint {j['joint']}: {j['over_floor']:.1f}x the floor" for j in w["joints"]]
+        L += [f"- t {x['t_start']:.2f}-{x['t_end']:.2f} s (experiment {x['experiment']}, {x['split']}): {x['joint']} "
+              f"{x['over_floor']:.0f}x the floor" for x in w["windows"]]
+        for j, b in w["bands"].items():
+            L.append(f"- {j} error by band: " + ", ".join(f"{k} {v:.0%}" for k, v in b.items()))
+        for j, c in w["conditions"].items():
+            L.append(f"- {j} error RMS in condition / overall: " + ", ".join(f"{k} {v:.2f}" for k, v in c.items()))
+        L.append("")
     L += ["## Selected effects", ""]
     if not rep["selected"]:
         L.append("None: no candidate's held-out improvement cleared the numerical-floor bound (log 2) with any one window left out.")
@@ -77,8 +95,12 @@ def _markdown(rep: dict) -> str:
     if rep["confounds"]:
         L += ["", "## Confounded pairs", ""]
         for c in rep["confounds"]:
-            what = f"scores {c['scores']}" if "scores" in c else f"{c['params'][0]} ~ {c['params'][1]}, ρ = {c['corr']}"
-            L.append(f"- {c['effects'][0]} vs {c['effects'][1]} ({c['kind']}; {what}): {c['advice']}")
+            what = (f"scores {c['scores']}" if "scores" in c else
+                    "; ".join(f"{a} ~ {b}, ρ = {r}" for a, b, r in c["params"]))
+            L.append(f"- {c['effects'][0]} vs {c['effects'][1]} ({c['kind']}; {what}): {c['advice']}. "
+                     f"Command file: `{c['separate']}`")
+            for k, f in c.get("fits", {}).items():
+                L.append(f"  - {k}: held-out RMSE {f['heldout_rmse']:.2e} rad, {f['params']}")
     L += ["", "## RMSE [rad] per joint", "", "| joint | nominal train | fitted train | nominal held-out | fitted held-out "
           "| held-out error / floor (nominal -> fitted) |", "|---|---|---|---|---|---|"]
     r, sg = rep["rmse"], rep["signature_after_fit"]
@@ -93,7 +115,7 @@ def _markdown(rep: dict) -> str:
     return "\n".join(L)
 
 
-def _plots(diag: Diagnosis, loc: dict, out: Path) -> None:
+def _plots(diag: Diagnosis, loc: dict, out: OutputDir) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -116,7 +138,7 @@ def _plots(diag: Diagnosis, loc: dict, out: Path) -> None:
     axs[0].legend(loc="upper right")
     axs[-1].set_xlabel("t [s] (held-out windows, re-initialised from measured state)")
     fig.tight_layout()
-    fig.savefig(out / "overlay.png", dpi=80)
+    fig.savefig(out.stage_path("overlay.png"), dpi=80, format="png")
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(10, 3))
     s = loc["window_score"].T
@@ -126,7 +148,7 @@ def _plots(diag: Diagnosis, loc: dict, out: Path) -> None:
     ax.set_title("torque residual per joint and 1 s window (relative to the joint's median)")
     fig.colorbar(im)
     fig.tight_layout()
-    fig.savefig(out / "residual_map.png", dpi=80)
+    fig.savefig(out.stage_path("residual_map.png"), dpi=80, format="png")
     plt.close(fig)
     fs = 1.0 / d.dt
     cmd = d.rec.q_cmd[idx]
@@ -139,6 +161,8 @@ def _plots(diag: Diagnosis, loc: dict, out: Path) -> None:
             _, puy = csd(u, y, fs=fs, nperseg=n, axis=1)
             H = puy.mean(axis=0) / (puu.mean(axis=0) + 1e-20)
             m = (f > 0.2) & (f < 10)
+            if not np.any(np.abs(H[m]) > 0):
+                continue  # a joint the held-out windows do not command: no response to plot
             axs[0, j].loglog(f[m], np.abs(H[m]), col, lw=0.8, label=lab)
             axs[1, j].semilogx(f[m], np.degrees(np.angle(H[m])), col, lw=0.8)
         axs[0, j].set_title(names[j])
@@ -147,24 +171,18 @@ def _plots(diag: Diagnosis, loc: dict, out: Path) -> None:
     axs[1, 0].set_ylabel("phase [deg]")
     axs[0, 0].legend()
     fig.tight_layout()
-    fig.savefig(out / "frf.png", dpi=80)
+    fig.savefig(out.stage_path("frf.png"), dpi=80, format="png")
     plt.close(fig)
 
 
 def write(diag: Diagnosis, out_dir: str | Path, real_path: str, nominal: str) -> dict:
-    out_dir = Path(out_dir)
+    """Write report.json, report.md and the plots into ``out_dir`` (checked beforehand with
+    ``outputs.check_dir(out_dir, 'report')``)."""
     rep, loc = build(diag, real_path, nominal)
-    tmp = Path(tempfile.mkdtemp(prefix=".sysid-", dir=out_dir.parent if out_dir.parent.exists() else None))
-    try:
-        (tmp / "report.json").write_text(json.dumps(rep, indent=1, default=_jsonable))
-        (tmp / "report.md").write_text(_markdown(rep))
-        _plots(diag, loc, tmp)
-        if out_dir.exists():
-            shutil.rmtree(out_dir)
-        shutil.move(str(tmp), str(out_dir))
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    with OutputDir(out_dir, "report") as out:
+        out.put("report.json", json.dumps(rep, indent=1, default=_jsonable))
+        out.put("report.md", _markdown(rep))
+        _plots(diag, loc, out)
     return rep
 
 
