@@ -5,6 +5,7 @@ import torch
 
 from legged_badminton.envs import get_task
 from legged_badminton.envs.base.config import NoiseCfg
+from legged_badminton.errors import ConfigError
 
 from conftest import small_reach_cfg
 
@@ -105,6 +106,25 @@ def test_reset_selected_envs_only(reach_env):
     assert torch.all(dev <= torch.as_tensor(env.reset_noise_np, dtype=torch.float32) + 1e-5)
     assert int(env.episode_length_buf[1]) == 0
     assert float(env.joint_vel[1].abs().max()) == 0.0
+
+
+def test_public_reset_by_mask_returns_fresh_observations(reach_env):
+    env = reach_env
+    for _ in range(2):
+        env.step(torch.ones(env.num_envs, env.num_actions) * 0.3)
+    before, stepped = env.joint_pos.clone(), env.get_observations()["critic"].clone()
+    mask = torch.zeros(env.num_envs, dtype=torch.bool)
+    mask[0] = True
+    obs = env.reset(mask)
+    assert torch.equal(env.joint_pos[1:], before[1:]) and int(env.episode_length_buf[0]) == 0
+    # the returned observations are those of the reset state (recomputed), not of the last step
+    assert not torch.equal(obs["critic"][0], stepped[0])
+    env._compute_observations()
+    assert torch.equal(obs["critic"], env.get_observations()["critic"])
+    with pytest.raises(ConfigError, match="bool tensor of shape"):
+        env.reset(torch.zeros(env.num_envs + 1, dtype=torch.bool))
+    env.reset()
+    assert torch.all(env.episode_length_buf == 0)
 
 
 def test_illegal_contact_terminates():

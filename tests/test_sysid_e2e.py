@@ -4,7 +4,6 @@
 import json
 
 import numpy as np
-import pytest
 
 from legged_badminton.sysid import excite
 from legged_badminton.sysid.__main__ import main
@@ -12,7 +11,7 @@ from legged_badminton.sysid.conceal import TruthSim
 from legged_badminton.sysid.sim import robot_spec
 
 
-@pytest.mark.slow  # ~50 s on a CPU: python -m pytest --runslow (docs/sysid.md)
+# the one whole diagnosis CI runs (~50 s on a CPU); the other two are marked slow (docs/sysid.md)
 def test_diagnose_names_hidden_friction_and_writes_report(tmp_path, capsys):
     spec = robot_spec("dynaarm")
     c = excite.generate(spec, duration=6.0, seed=11)

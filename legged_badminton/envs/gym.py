@@ -108,9 +108,7 @@ class LeggedVectorEnv(VectorEnv):
             mask = np.asarray(options["reset_mask"], dtype=bool)
             if mask.shape != (self.num_envs,):
                 raise ConfigError(f"reset: options['reset_mask'] must have shape ({self.num_envs},), got {mask.shape}")
-        self.env.reset_idx(torch.as_tensor(np.flatnonzero(mask), device=self.env.device))
-        # LeggedEnv computes observations at the end of its step; a reset outside the step needs them recomputed
-        self.env._compute_observations()
+        self.env.reset(torch.as_tensor(mask, device=self.env.device))
         return self._obs(), {}
 
     def step(self, actions):

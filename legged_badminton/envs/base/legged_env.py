@@ -440,6 +440,18 @@ class LeggedEnv:
         stats.add_mean("Episode_Termination/time_out", self.time_out_buf, done)
         stats.add_mean("Episode_Termination/diverged", self.diverged, done)
 
+    def reset(self, mask: torch.Tensor | None = None) -> TensorDict:
+        """Reset the envs where ``mask`` (num_envs,) bool is set (all when ``None``) outside the step, and return the
+        observations of every env (recomputed: the step computes them only at its end)."""
+        if mask is None:
+            mask = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
+        elif mask.shape != (self.num_envs,) or mask.dtype != torch.bool:
+            raise ConfigError(f"reset: mask must be a bool tensor of shape ({self.num_envs},), "
+                              f"got {mask.dtype} {tuple(mask.shape)}")
+        self._reset_envs(mask.to(self.device))
+        self._compute_observations()
+        return self.obs_buf
+
     def reset_idx(self, env_ids: torch.Tensor) -> None:
         """Reset the given envs (indices); see :meth:`_reset_envs`."""
         mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
