@@ -64,6 +64,44 @@ class _MiniBatchLosses:
                 "cost_value": self.cost_value, "cost_penalty": self.cost_penalty}
 
 
+def _check_args(actor, critic, cost_critic, storage, constraint_names, kappa_init, kappa_max, budgets,
+                kappa_schedule, kappa_growth, kappa_ramp_iterations, kappa_lr, kappa_min, ppo_kwargs) -> int:
+    """NP3O's arguments checked before any model moves (a ConfigError naming the field); returns the constraint
+    count."""
+    k = len(constraint_names)
+    if k == 0:
+        raise ConfigError("NP3O: at least one constraint is needed, got none")
+    for field_name, seq in (("kappa_init", kappa_init), ("kappa_max", kappa_max), ("budgets", budgets)):
+        if len(seq) != k:
+            raise ConfigError(f"NP3O.{field_name}: expected {k} values (one per constraint), got {len(seq)}")
+    if kappa_schedule not in KAPPA_SCHEDULES:
+        raise ConfigError(f"algorithm.kappa_schedule: expected one of {KAPPA_SCHEDULES}, got {kappa_schedule!r}")
+    if kappa_schedule == "exponential" and not kappa_growth >= 1.0:
+        raise ConfigError(f"algorithm.kappa_growth: expected >= 1.0, got {kappa_growth}")
+    if kappa_schedule == "linear" and not kappa_ramp_iterations >= 1:
+        raise ConfigError(f"algorithm.kappa_ramp_iterations: expected >= 1, got {kappa_ramp_iterations}")
+    if kappa_schedule == "adaptive":
+        if not (isinstance(kappa_lr, (int, float)) and kappa_lr > 0):
+            raise ConfigError(f"algorithm.kappa_lr: expected a number > 0, got {kappa_lr!r}")
+        if min(budgets) <= 0.0:
+            raise ConfigError(
+                f"algorithm.kappa_schedule 'adaptive' adapts kappa to the cost relative to the budget and needs "
+                f"every budget > 0, got {list(budgets)} (with budget 0 use 'exponential' or 'constant')"
+            )
+        if not (isinstance(kappa_min, (int, float)) and 0.0 <= kappa_min <= min(kappa_init)):
+            raise ConfigError(
+                f"algorithm.kappa_min: expected 0 <= kappa_min <= every kappa_init ({list(kappa_init)}), "
+                f"got {kappa_min!r}"
+            )
+    if ppo_kwargs.get("rnd_cfg") or ppo_kwargs.get("symmetry_cfg"):
+        raise ConfigError("NP3O: rnd_cfg and symmetry_cfg are not supported (costs are not augmented)")
+    if actor.is_recurrent or critic.is_recurrent or cost_critic.is_recurrent:
+        raise ConfigError("NP3O supports feed-forward models only; got a recurrent actor/critic/cost critic")
+    if not isinstance(storage, CostRolloutStorage) or storage.num_constraints != k:
+        raise ConfigError(f"NP3O.storage: expected a CostRolloutStorage with {k} constraints")
+    return k
+
+
 class NP3O(PPO):
     """Normalized Penalized Proximal Policy Optimization (Lee et al. 2023, on P3O by Zhang et al. 2022)."""
 
@@ -90,38 +128,8 @@ class NP3O(PPO):
         normalize_policy_loss: bool = True,
         **ppo_kwargs,
     ) -> None:
-        k = len(constraint_names)
-        if k == 0:
-            raise ConfigError("NP3O: at least one constraint is needed, got none")
-        for field_name, seq in (("kappa_init", kappa_init), ("kappa_max", kappa_max), ("budgets", budgets)):
-            if len(seq) != k:
-                raise ConfigError(f"NP3O.{field_name}: expected {k} values (one per constraint), got {len(seq)}")
-        if kappa_schedule not in KAPPA_SCHEDULES:
-            raise ConfigError(f"algorithm.kappa_schedule: expected one of {KAPPA_SCHEDULES}, got {kappa_schedule!r}")
-        if kappa_schedule == "exponential" and not kappa_growth >= 1.0:
-            raise ConfigError(f"algorithm.kappa_growth: expected >= 1.0, got {kappa_growth}")
-        if kappa_schedule == "linear" and not kappa_ramp_iterations >= 1:
-            raise ConfigError(f"algorithm.kappa_ramp_iterations: expected >= 1, got {kappa_ramp_iterations}")
-        if kappa_schedule == "adaptive":
-            if not (isinstance(kappa_lr, (int, float)) and kappa_lr > 0):
-                raise ConfigError(f"algorithm.kappa_lr: expected a number > 0, got {kappa_lr!r}")
-            if min(budgets) <= 0.0:
-                raise ConfigError(
-                    f"algorithm.kappa_schedule 'adaptive' adapts kappa to the cost relative to the budget and needs "
-                    f"every budget > 0, got {list(budgets)} (with budget 0 use 'exponential' or 'constant')"
-                )
-            if not (isinstance(kappa_min, (int, float)) and 0.0 <= kappa_min <= min(kappa_init)):
-                raise ConfigError(
-                    f"algorithm.kappa_min: expected 0 <= kappa_min <= every kappa_init ({list(kappa_init)}), "
-                    f"got {kappa_min!r}"
-                )
-        if ppo_kwargs.get("rnd_cfg") or ppo_kwargs.get("symmetry_cfg"):
-            raise ConfigError("NP3O: rnd_cfg and symmetry_cfg are not supported (costs are not augmented)")
-        if actor.is_recurrent or critic.is_recurrent or cost_critic.is_recurrent:
-            raise ConfigError("NP3O supports feed-forward models only; got a recurrent actor/critic/cost critic")
-        if not isinstance(storage, CostRolloutStorage) or storage.num_constraints != k:
-            raise ConfigError(f"NP3O.storage: expected a CostRolloutStorage with {k} constraints")
-
+        k = _check_args(actor, critic, cost_critic, storage, constraint_names, kappa_init, kappa_max, budgets,
+                        kappa_schedule, kappa_growth, kappa_ramp_iterations, kappa_lr, kappa_min, ppo_kwargs)
         super().__init__(actor, critic, storage, **ppo_kwargs)
 
         self.cost_critic = cost_critic.to(self.device)
