@@ -1,0 +1,69 @@
+"""Pre-flight for a GPU session, on the CPU: the env's torch stages compiled by Inductor (the backend CUDA uses; here
+it emits C++ instead of Triton, the lowering is the same) step like eager ones.
+
+    python benchmarks/preflight_compile.py --task anymal_badminton [--num_envs 2] [--steps 30]
+
+Two envs of the task with the same seed and the same random actions, one eager and one compiled; prints the build
+and stepping times and the largest difference of rewards and observations. A lowering error shows up here, in about
+two minutes, instead of in the first minute of a GPU call. Exit 1 when the difference exceeds ``--tolerance``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from legged_badminton.utils.cli import Parser, add_flag, int_in  # noqa: E402
+
+
+def rollout(spec, mode: str, num_envs: int, steps: int) -> tuple[list[torch.Tensor], float, float]:
+    """``steps`` steps of seeded random actions; returns rewards and the last observations, build and step times."""
+    cfg = spec.env_cfg()
+    cfg.num_envs, cfg.seed, cfg.torch_compile = num_envs, 3, mode
+    if "shuttle" in cfg.commands:  # a small trajectory pool: the build is the pool's simulation otherwise
+        sh = cfg.commands["shuttle"]
+        cfg.commands["shuttle"] = dataclasses.replace(sh, pool=dataclasses.replace(sh.pool, num_trajectories=256))
+    t0 = time.time()
+    env = spec.env_class(cfg, device="cpu")
+    build = time.time() - t0
+    actions = 0.3 * torch.randn(steps, num_envs, env.num_actions, generator=torch.Generator().manual_seed(0))
+    t0 = time.time()
+    rewards = []
+    for a in actions:
+        obs, rew, _, _ = env.step(a)
+        rewards.append(rew.clone())
+    out = [torch.stack(rewards)] + [obs[g].clone() for g in sorted(obs.keys())]
+    env.close()
+    return out, build, time.time() - t0
+
+
+def main() -> int:
+    p = Parser(description=__doc__)
+    add_flag(p, "--task", default="anymal_badminton")
+    add_flag(p, "--num_envs", type=int_in(1), default=2)
+    add_flag(p, "--steps", type=int_in(1), default=30)
+    add_flag(p, "--tolerance", type=float, default=1e-4, help="largest allowed |compiled - eager|")
+    args = p.parse_args()
+    from legged_badminton.envs import get_task
+    from legged_badminton.utils.progress import configure_warp_output
+
+    configure_warp_output(False)
+    spec = get_task(args.task)
+    results = {}
+    for mode in ("never", "always"):
+        results[mode], build, stepping = rollout(spec, mode, args.num_envs, args.steps)
+        label = "eager" if mode == "never" else "inductor"
+        print(f"{label}: build {build:.1f} s, {args.steps} steps {stepping:.1f} s", flush=True)
+    diff = max(float((a - b).abs().max()) for a, b in zip(results["never"], results["always"]))
+    print(f"{args.task}: largest |inductor - eager| over rewards and observations: {diff:.3g}")
+    return 0 if diff <= args.tolerance else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
