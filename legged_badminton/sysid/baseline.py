@@ -115,6 +115,12 @@ def mujoco_sysid_fit(rec: recording.Recording, spec: RobotSpec, truth: list[dict
     s = _mj_spec(spec, rec.dt, kp, kd)
     m0 = float(s.body("racket").mass)
     params, index = _parameters(usable, spec, kp, kd, m0)
+
+    # the spec with the start values applied: an actuator delay adds its history buffer to the state, so the
+    # initial state and the sequence's model must have the built model's size (the bare spec gave 13 entries
+    # where the rollout needs 793); every modifier sets an absolute value, so the fit's builds are unchanged
+    for par in params.parameters.values():
+        par.apply_modifier(s)
     model = s.compile()
     data = mujoco.MjData(model)
     # the controller holds each command: zero-order hold onto the model's time step
