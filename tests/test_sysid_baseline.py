@@ -20,3 +20,22 @@ def test_mujoco_sysid_fit_of_an_actuation_delay_runs(tmp_path):
     d = out["fitted"]["actuation_delay"]["delay"]
     assert d and all(0.0 <= v <= 0.04 for v in d.values())
     assert out["not_expressible"] == []
+
+
+def test_fixed_structure_fit_starts_at_the_nominal(tmp_path):
+    # the fit starts at zero friction/damping/armature and keeps the start unless a sample beats it on the
+    # training windows: on a null case it is never worse than the nominal there (it started at 0.2 N·m etc.
+    # on every joint, 660x the nominal's training cost, and ended 18x the nominal's held-out RMSE)
+    from legged_badminton.sysid.fit import Hypothesis
+    from legged_badminton.sysid.sim import nominal_model
+
+    h = Hypothesis({"coulomb_friction": [0, 1]}, 6, seed={"coulomb_friction": {"friction": np.zeros(6)}})
+    assert np.all(h.encode(h.seed) == 0.02)  # the default keeps the seed inside the bounds
+    h.seed_margin = 0.0
+    assert np.all(h.decode(h.encode(h.seed))["coulomb_friction"]["friction"] == 0.0)
+    spec = robot_spec("dynaarm")
+    rec, _ = conceal.make_case(spec, [], seed=3, duration=6.0)
+    np.savez(tmp_path / "c.npz", **rec)
+    r = recording.load(tmp_path / "c.npz", spec.joint_names)
+    out = baseline.fixed_structure_fit(r, spec, nominal_model(spec, "ideal"), generations=1, popsize=4)
+    assert out["heldout_rmse"]["fitted"] <= 1.5 * out["heldout_rmse"]["nominal"]

@@ -172,6 +172,12 @@ def fixed_structure_fit(rec: recording.Recording, spec: RobotSpec, nominal, gene
     J = data.n_joints
     for e in effs:
         h.effects[e] = list(range(J))
+    # start at the nominal (no friction, damping or armature added), as PACE starts from the nominal model: the
+    # screen's seeds kept 2 % inside the bounds put 0.2 N·m, 0.2 N·m·s/rad and 0.01 kg·m² on every joint, a
+    # training cost 660x the nominal's on a null case, and 16 x 12 CMA-ES samples in 18 coordinates did not
+    # come back (every held-out RMSE of the 2026-12-17 baseline run got worse than the nominal's)
+    h.seed = {e: {fx.LIB[e].params[0]: np.zeros(J)} for e in effs}
+    h.seed_margin = 0.0
     rec_fit = fitter.fit([h])[0]
     fitter.score([rec_fit])
     names = spec.joint_names

@@ -46,6 +46,9 @@ class Hypothesis:
     # per-joint search bounds (effect, param, joint) -> (lower, upper), e.g. a torque limit scaled to the
     # torque that joint actually carries
     joint_bounds: dict[tuple[str, str, int], tuple[float, float]] = field(default_factory=dict)
+    # the seed is kept this far (unit coordinates) inside the bounds; 0 lets a fit start exactly at a bound, e.g.
+    # at the nominal's zero friction/damping/armature (the fixed-structure baseline)
+    seed_margin: float = 0.02
 
     def coords(self) -> list[tuple[str, str, int | None, float, float]]:
         """(effect, param, joint or None, lower, upper) per search coordinate."""
@@ -84,7 +87,7 @@ class Hypothesis:
             v = float(v if j is None else np.asarray(v)[j])
             v = (hi if v > 0 else lo) if not np.isfinite(v) else v  # +inf (no limit) -> the loosest bound
             x.append(_to_unit(min(max(v, lo), hi), lo, hi, pname))
-        return np.clip(np.array(x), 0.02, 0.98)
+        return np.clip(np.array(x), self.seed_margin, 1.0 - self.seed_margin)
 
     def label(self) -> str:
         return "+".join(self.effects)
