@@ -323,7 +323,9 @@ class NP3O(PPO):
             with torch.no_grad():
                 # Spread of the state-dependent std across the batch: std over samples of the per-sample mean std.
                 per_sample_std = self.actor.output_std.detach().float().mean(-1)
-                sums_std += torch.stack((per_sample_std.mean(), per_sample_std.std()))
+                # a one-sample mini-batch has no spread (std's n - 1 would be 0)
+                spread = per_sample_std.std() if per_sample_std.numel() > 1 else per_sample_std.new_zeros(())
+                sums_std += torch.stack((per_sample_std.mean(), spread))
                 sums_loss_c += losses.loss_c.detach().float()
             num_batches += 1
 
