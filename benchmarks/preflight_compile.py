@@ -10,7 +10,6 @@ two minutes, instead of in the first minute of a GPU call. Exit 1 when the diffe
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -19,6 +18,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from legged_badminton.envs.badminton.config import with_trajectory_pool  # noqa: E402
 from legged_badminton.utils.cli import Parser, add_flag, int_in  # noqa: E402
 
 
@@ -27,8 +27,7 @@ def rollout(spec, mode: str, num_envs: int, steps: int) -> tuple[list[torch.Tens
     cfg = spec.env_cfg()
     cfg.num_envs, cfg.seed, cfg.torch_compile = num_envs, 3, mode
     if "shuttle" in cfg.commands:  # a small trajectory pool: the build is the pool's simulation otherwise
-        sh = cfg.commands["shuttle"]
-        cfg.commands["shuttle"] = dataclasses.replace(sh, pool=dataclasses.replace(sh.pool, num_trajectories=256))
+        with_trajectory_pool(cfg, 256)
     t0 = time.time()
     env = spec.env_class(cfg, device="cpu")
     build = time.time() - t0

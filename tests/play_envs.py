@@ -9,14 +9,14 @@ import functools
 import torch
 
 from legged_badminton.envs import get_task
+from legged_badminton.envs.badminton.config import with_trajectory_pool
 from legged_badminton.envs.play_config import play_env_cfg
 
 
 def small_play_cfg(n: int = 1, **swing):
     cfg = get_task("anymal_badminton").env_cfg()
     cfg.num_envs = n
-    sh = cfg.commands["shuttle"]
-    cfg.commands["shuttle"] = dataclasses.replace(sh, pool=dataclasses.replace(sh.pool, num_trajectories=256))
+    with_trajectory_pool(cfg, 256)
     cfg.commands["swing"] = dataclasses.replace(cfg.commands["swing"], **swing)
     return play_env_cfg(cfg)
 

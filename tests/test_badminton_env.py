@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from legged_badminton.envs import get_task
-from legged_badminton.envs.badminton.config import STANDING_AFTER_LAST_SWING_S
+from legged_badminton.envs.badminton.config import STANDING_AFTER_LAST_SWING_S, with_trajectory_pool
 from legged_badminton.perception import ShuttleEKF, ShuttlePerceptionPipeline
 from legged_badminton.perception.flight import ShuttleFlightModel
 
@@ -19,8 +19,7 @@ def small_badminton_cfg(n=3, **swing):
     cfg.num_envs = n
     cfg.domain_rand.push_interval_s = None
     cfg.log_interval = 1
-    sh = cfg.commands["shuttle"]
-    cfg.commands["shuttle"] = dataclasses.replace(sh, pool=dataclasses.replace(sh.pool, num_trajectories=256))
+    with_trajectory_pool(cfg, 256)
     cfg.commands["swing"] = dataclasses.replace(cfg.commands["swing"], **swing)
     if swing:  # the episode still fits the schedule (as badminton_env_cfg sizes it)
         cfg.episode_length_s = math.ceil(cfg.commands["swing"].last_swing_s() + STANDING_AFTER_LAST_SWING_S)

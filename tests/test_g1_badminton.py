@@ -6,6 +6,7 @@ import inspect
 import torch
 
 from legged_badminton.envs import get_task
+from legged_badminton.envs.badminton.config import with_trajectory_pool
 
 
 def _flat(obj, prefix=""):
@@ -44,8 +45,7 @@ def test_g1_badminton_trains_two_iterations_on_the_cpu(tmp_path):
     spec = get_task("g1_badminton")
     cfg = spec.env_cfg()
     cfg.num_envs = 2
-    sh = cfg.commands["shuttle"]
-    cfg.commands["shuttle"] = dataclasses.replace(sh, pool=dataclasses.replace(sh.pool, num_trajectories=256))
+    with_trajectory_pool(cfg, 256)
     env = spec.env_class(cfg, device="cpu")
     assert env.num_actions == 23 and env.get_observations()["policy"].shape == (2, 97)
     train = spec.train_cfg()

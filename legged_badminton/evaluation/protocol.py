@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from legged_badminton.envs.badminton.config import with_trajectory_pool
 from legged_badminton.envs.base.config import EnvCfg, InitStateCfg
 from legged_badminton.errors import ConfigError
 from legged_badminton.evaluation.regions import grid_cells
@@ -125,9 +126,7 @@ def _common(cfg: EnvCfg, protocol: SuiteProtocol, num_envs: int, observation_noi
             group.enable_noise = False
     cfg.torch_compile = protocol.torch_compile
     if protocol.pool_trajectories is not None:
-        sh = cfg.commands["shuttle"]
-        cfg.commands["shuttle"] = dataclasses.replace(
-            sh, pool=dataclasses.replace(sh.pool, num_trajectories=protocol.pool_trajectories))
+        with_trajectory_pool(cfg, protocol.pool_trajectories)
     return cfg
 
 

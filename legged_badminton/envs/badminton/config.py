@@ -7,6 +7,7 @@ Paper rows and the choices where it is silent are listed in docs/anymal_badminto
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from legged_badminton.envs.badminton import observations as obs
@@ -113,3 +114,12 @@ def badminton_train_cfg(experiment_name: str, constrained: bool = True) -> Train
         alg = AlgorithmCfg()
     return TrainCfg(experiment_name=experiment_name, max_iterations=7500, algorithm=alg,
                     obs_groups={"actor": ["policy"], "critic": ["critic"]})
+
+
+def with_trajectory_pool(cfg: EnvCfg, num_trajectories: int) -> EnvCfg:
+    """``cfg`` with its shuttle command's trajectory pool resized (tests and CPU checks: the pool's simulation is
+    most of a small env's build); returns ``cfg``."""
+    sh = cfg.commands["shuttle"]
+    pool = dataclasses.replace(sh.pool, num_trajectories=num_trajectories)
+    cfg.commands["shuttle"] = dataclasses.replace(sh, pool=pool)
+    return cfg
