@@ -44,3 +44,30 @@ def test_limit_acting_only_in_training_experiments_is_found_by_segment_cv(tmp_pa
     assert ev.passed and ev.log_ratio_lcb > np.log(2)
     v = d.selected[0]["params"]["limit"]["WRIST_1"]["value"]
     assert abs(v - limit) < 0.2 * limit
+
+
+def test_heldout_experiments_counts_the_experiments_of_informative_windows():
+    """A single that changes the replay in two held-out windows of two experiments (one strongly, one barely)
+    is informative in 2 experiments: below CV_BELOW_EXPERIMENTS, so it also gets segment cross-validation."""
+    from types import SimpleNamespace
+
+    from legged_badminton.sysid.confirm import Fitter
+
+    n, J = 10, 2
+    seg = np.repeat([1, 2, 7, 8], 40)
+    starts = np.array([0, 20, 40, 80, 100, 120])  # experiments 1, 1, 2, 7, 7, 7
+    q_nom = np.zeros((len(starts), n, J))
+    floor_w = np.full((len(starts), J), 1e-6)
+    q_hyp = q_nom.copy()
+    q_hyp[2, :, 0] = 3e-3  # experiment 2: ~9x the floor
+    q_hyp[4, :, 1] = 0.1  # experiment 7: far above it
+    fake = SimpleNamespace(win=SimpleNamespace(q_nominal=q_nom, floor_w=floor_w, eval_starts={"heldout": starts}),
+                           data=SimpleNamespace(seg=seg))
+    rec = SimpleNamespace(q_heldout=q_hyp)
+    assert Fitter.heldout_experiments(fake, rec) == 2
+    assert 2 < dg.CV_BELOW_EXPERIMENTS
+    q_hyp[3, :, 0] = 1e-4  # a third window, but in experiment 7 again: still 2
+    assert Fitter.heldout_experiments(fake, rec) == 2
+    q_hyp[5, :, :] = 0.0
+    q_hyp[0, :, 1] = 1e-2  # experiment 1
+    assert Fitter.heldout_experiments(fake, rec) == 3

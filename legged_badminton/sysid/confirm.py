@@ -211,6 +211,17 @@ class Fitter:
         self.score([new])
         return new
 
+    def heldout_experiments(self, rec: FitRecord) -> int:
+        """How many experiments (segments) the held-out windows where ``rec`` predicts something different
+        from the nominal (any joint's mean squared difference above that window's floor, as in ``evidence``)
+        come from. Windows of one experiment share its conditions, so leaving out one window at a time is not
+        a test that the improvement holds beyond that experiment."""
+        w = self.win
+        diff = np.mean((rec.q_heldout - w.q_nominal) ** 2, axis=1)
+        inf_ = (diff > w.floor_w).any(axis=1)
+        st = np.asarray(w.eval_starts["heldout"])[inf_]
+        return len(np.unique(self.data.seg[st + 1]))  # a window's samples are k0+1 .. k0+n
+
     # -- segment cross-validation ----------------------------------------------------------------------
     def segment_cv(self, fits: dict[str, FitRecord], thin: list[str]) -> dict[str, Evidence]:
         """Leave-one-experiment-out evidence for the singles ``thin`` (see ``evidence``, ``units``).
@@ -253,7 +264,10 @@ class Fitter:
         out = {}
         for k in thin:
             eb, eh, fl = [w.base_err["heldout"]], [fits[k].err_heldout], [w.floor_w]
-            df, un = [np.mean((fits[k].q_heldout - w.q_nominal) ** 2, axis=1)], [np.arange(len(w.floor_w))]
+            # the split's held-out windows leave by experiment, as the folds' do (unit ids past the folds')
+            seg_h = data.seg[np.asarray(w.eval_starts["heldout"]) + 1]
+            un_h = len(w.floor_w) + len(folds) + np.unique(seg_h, return_inverse=True)[1]
+            df, un = [np.mean((fits[k].q_heldout - w.q_nominal) ** 2, axis=1)], [un_h]
             segs = []
             for f, (kk, sg) in enumerate(folds):
                 if kk != k:

@@ -40,6 +40,7 @@ from legged_badminton.sysid.verdict import WITHIN, Verdict, decide
 
 TOP_K = 3
 POOL = 6  # screened effects whose seeds are checked in the replay before the top k are fitted
+CV_BELOW_EXPERIMENTS = 3  # singles informative in fewer held-out experiments also get segment cross-validation
 SCREEN_MODE = "cv"  # "cv": cross-validated output-error visibility; "split": the former torque-share screen
 
 
@@ -86,10 +87,11 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
         e = fits[k].evidence
         log(f"  {k}: held-out RMSE {e.rmse_base:.2e} -> {e.rmse_hyp:.2e}, "
             f"log-ratio LCB {e.log_ratio_lcb:.2f} vs log 2: {'pass' if e.passed else 'fail'}")
-    # segment cross-validation for singles the held-out split cannot test: fewer than two held-out windows
-    # where the fit predicts anything different from the nominal (a torque limit reached only in training
-    # experiments)
-    thin = [k for k in labels if fits[k].evidence.windows < 2]
+    # segment cross-validation for singles the held-out split can hardly test: fewer than three held-out
+    # experiments where the fit predicts anything different from the nominal (a torque limit reached only in
+    # training experiments, or in one held-out experiment and barely in another). With two, leaving one out
+    # leaves the verdict to the weaker one alone; the training experiments add folds that can decide.
+    thin = [k for k in labels if fitter.heldout_experiments(fits[k]) < CV_BELOW_EXPERIMENTS]
     if thin:
         for k, ev_cv in fitter.segment_cv(fits, thin).items():
             fits[k].evidence = ev_cv
