@@ -118,3 +118,12 @@ def test_second_effect_screen_sees_what_the_first_leaves():
     after = diagnose.screen(diagnose.given(data, {"coulomb_friction": {"friction": fr}})).effects
     assert after["coulomb_friction"].score < 0.05 * before
     assert max(o.score for o in after.values()) < 0.1 * before
+
+
+def test_fitting_no_hypothesis_is_a_no_op():
+    """A stage left with nothing to fit (a pair plan whose screen proposes no partner) must not replay an
+    empty batch: benchmark seed 105's first case crashed there."""
+    calls = []
+    assert fit.fit_lockstep([], lambda batch: calls.append(batch)) == []
+    fit.polish([], [], lambda batch: calls.append(batch))
+    assert calls == []

@@ -11,6 +11,7 @@ import sys
 
 from legged_badminton.errors import ConfigError, LeggedBadmintonError
 from legged_badminton.utils.cli import SEED, Parser, add_flag
+from legged_badminton.utils.progress import configure_warp_output
 
 
 def _parser() -> Parser:
@@ -64,6 +65,8 @@ def _parser() -> Parser:
     add_flag(bl, "--method", default="both", choices=["both", "mujoco-sysid", "fixed-structure"])
     add_flag(bl, "--nominal", default="ideal", choices=["ideal", "project"])
     add_flag(bl, "--limit", type=int, default=None, help="only the first N cases")
+    for sp in (d, e, c, b, bl):
+        add_flag(sp, "--verbose", action="store_true", help="also print Warp's per-module load lines")
     return ap
 
 
@@ -155,6 +158,7 @@ def _baseline(a) -> None:
 
 def main(argv=None) -> int:
     a = _parser().parse_args(argv)
+    configure_warp_output(a.verbose)
     try:
         {"diagnose": _diagnose, "excite": _excite, "conceal": _conceal, "benchmark": _benchmark,
          "baseline": _baseline}[a.cmd](a)

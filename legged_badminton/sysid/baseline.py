@@ -152,9 +152,12 @@ def mujoco_sysid_fit(rec: recording.Recording, spec: RobotSpec, truth: list[dict
 
 
 def fixed_structure_fit(rec: recording.Recording, spec: RobotSpec, nominal, generations: int = 16,
-                        popsize: int = 12) -> dict:
+                        popsize: int = 12, sigma0: float = 0.03, polish_iters: int = 4) -> dict:
     """PACE-style: friction + damping + armature on every joint, CMA-ES on the tool's replay (training
-    windows), then the held-out RMSE and the tool's evidence test of that fit against the nominal."""
+    windows) and a Levenberg-Marquardt polish, then the held-out RMSE and the tool's evidence test of that fit
+    against the nominal. The search is local (σ0 = 3 % of each coordinate's range) and the polish is gradient
+    based: CMA-ES alone at σ0 = 0.15 in 18 coordinates (±1.5 N·m of friction on every joint at once) never beat
+    the nominal in 192 samples on any of 6 cases (docs/sysid.md, Baseline)."""
     from legged_badminton.sysid.confirm import Fitter, make_windows
     from legged_badminton.sysid.data import prepare
     from legged_badminton.sysid.equation import balanced_split, equation_error
@@ -166,7 +169,7 @@ def fixed_structure_fit(rec: recording.Recording, spec: RobotSpec, nominal, gene
     data.heldout = balanced_split(data, ee)
     win = make_windows(data, ee.r, log=lambda *a: None)
     scr = screen(data, ee, floor=win.floor_joint)
-    fitter = Fitter(data, scr, win, ee, generations, popsize, polish_iters=0)
+    fitter = Fitter(data, scr, win, ee, generations, popsize, polish_iters=polish_iters)
     effs = ["coulomb_friction", "viscous_damping", "armature"]
     h = fitter.hypothesis(effs)
     J = data.n_joints
@@ -178,7 +181,7 @@ def fixed_structure_fit(rec: recording.Recording, spec: RobotSpec, nominal, gene
     # come back (every held-out RMSE of the 2026-12-17 baseline run got worse than the nominal's)
     h.seed = {e: {fx.LIB[e].params[0]: np.zeros(J)} for e in effs}
     h.seed_margin = 0.0
-    rec_fit = fitter.fit([h])[0]
+    rec_fit = fitter.fit([h], sigma0=sigma0)[0]
     fitter.score([rec_fit])
     names = spec.joint_names
     fitted = {e: {fx.LIB[e].params[0]: {names[j]: round(float(rec_fit.params[e][fx.LIB[e].params[0]][j]), 5)

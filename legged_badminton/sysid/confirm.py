@@ -139,8 +139,8 @@ class Fitter:
         r = (q - self.real_fit[None]) / np.sqrt(w.norm)
         return r.reshape(len(batch), len(w.fit_starts), -1)
 
-    def fit(self, hyps: list[Hypothesis]) -> list[FitRecord]:
-        res = fit_lockstep(hyps, self._cost, generations=self.generations, popsize=self.popsize)
+    def fit(self, hyps: list[Hypothesis], sigma0: float = 0.15) -> list[FitRecord]:
+        res = fit_lockstep(hyps, self._cost, generations=self.generations, popsize=self.popsize, sigma0=sigma0)
         if self.polish_iters > 0:
             polish(hyps, res, self._resid, iters=self.polish_iters)
         return [FitRecord(hyp=h, **r) for h, r in zip(hyps, res)]

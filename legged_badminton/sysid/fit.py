@@ -158,6 +158,8 @@ def polish(hyps: list[Hypothesis], results: list[dict], resid_fn, iters: int = 2
     Updates each result in place: params, x, cost, std (SI, per parameter) and corr (search-space
     correlation matrix with the coordinate labels in ``coords``).
     """
+    if not hyps:
+        return
     xs = [np.asarray(r["x"], float) for r in results]
     for it in range(iters + 1):
         batch, slices, signs = [], [], []

@@ -72,6 +72,9 @@ def plan_pairs(fx_: Fitter, fits: dict[str, FitRecord], labels: list[str], ref: 
     combos = [(anchor, k) for k in dict.fromkeys(second + rest)]
     if len(rest) == 2:
         combos.append(tuple(rest))
+    if not combos:  # neither the second screen nor the fitted runners-up propose a partner
+        log(f"no partner for {anchor}: no pair fit")
+        return None
     return PairPlan(anchor, combos[:3], screens)
 
 
