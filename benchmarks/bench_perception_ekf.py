@@ -17,13 +17,17 @@ eager step are also counted with the profiler.
 from __future__ import annotations
 
 import platform
+import sys
 import time
+from pathlib import Path
 
 import torch
 
-from legged_badminton.perception import ShuttleEKF, TrajectoryPool, TrajectoryPoolConfig
-from legged_badminton.perception.opcount import count_ops
-from legged_badminton.utils.cli import Parser, add_flag
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # runnable from a checkout, installed or not
+
+from legged_badminton.perception import ShuttleEKF, TrajectoryPool, TrajectoryPoolConfig  # noqa: E402
+from legged_badminton.perception.opcount import count_ops  # noqa: E402
+from legged_badminton.utils.cli import Parser, add_flag  # noqa: E402
 
 
 def make_inputs(n, steps, device, dtype, dt):

@@ -12,15 +12,19 @@ from __future__ import annotations
 
 import platform
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import cv2
 import numpy as np
 import torch
 
-from legged_badminton.perception import CameraModel, ShuttleFlightModel, ShuttlePerceptionPipeline, StereoRig
-from legged_badminton.perception.synthetic_stereo import cluttered_background, render_stereo_pair
-from legged_badminton.utils.cli import Parser, add_flag
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # runnable from a checkout, installed or not
+
+from legged_badminton.perception import CameraModel, ShuttleFlightModel, ShuttlePerceptionPipeline, StereoRig  # noqa: E402
+from legged_badminton.perception.synthetic_stereo import cluttered_background, render_stereo_pair  # noqa: E402
+from legged_badminton.utils.cli import Parser, add_flag  # noqa: E402
 
 
 def main():

@@ -6,6 +6,7 @@ Prints the device, wall time per stage and the verdict.
 """
 
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -13,9 +14,11 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
-from legged_badminton.sysid import conceal, diagnose, recording, report
-from legged_badminton.sysid.sim import nominal_model, robot_spec
-from legged_badminton.utils.cli import Parser, add_flag
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # runnable from a checkout, installed or not
+
+from legged_badminton.sysid import conceal, diagnose, recording, report  # noqa: E402
+from legged_badminton.sysid.sim import nominal_model, robot_spec  # noqa: E402
+from legged_badminton.utils.cli import Parser, add_flag  # noqa: E402
 
 
 def main():

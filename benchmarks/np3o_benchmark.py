@@ -21,10 +21,13 @@ from __future__ import annotations
 import json
 import os
 import sys
+from pathlib import Path
 
 import torch
 
-from legged_badminton.algorithms.benchmark_task import (
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # runnable from a checkout, installed or not
+
+from legged_badminton.algorithms.benchmark_task import (  # noqa: E402
     METHODS,
     PointMassSpeedCfg,
     PointMassSpeedEnv,
@@ -32,8 +35,8 @@ from legged_badminton.algorithms.benchmark_task import (
     evaluate,
     run_one,
 )
-from legged_badminton.errors import LeggedBadmintonError
-from legged_badminton.utils.cli import Parser, add_flag
+from legged_badminton.errors import LeggedBadmintonError  # noqa: E402
+from legged_badminton.utils.cli import Parser, add_flag  # noqa: E402
 
 def rounded(obj, digits: int = 5):
     """Floats to ``digits`` significant digits so the JSON of curves stays small and readable."""

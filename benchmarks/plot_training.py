@@ -9,6 +9,7 @@ later source wins.
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import matplotlib
@@ -16,7 +17,10 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
-from legged_badminton.utils.cli import Parser, add_flag
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # runnable from a checkout, installed or not
+
+from legged_badminton.utils.cli import Parser, add_flag  # noqa: E402
 
 PANELS = [("Train/mean_reward", "mean episode reward"), ("Task/reach_error", "reach error at swing time [m]"),
           ("Task/success_rate", "success rate (error < 0.1 m)"), ("Episode_Termination/terminated", "fall rate")]
