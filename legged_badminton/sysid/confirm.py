@@ -195,9 +195,12 @@ class Fitter:
                 e = np.mean((q_train[i, h0:h0 + half] - real[i, h0:h0 + half]) ** 2, axis=0)
                 ratio.append(float(np.max(e / (w.floor_train[i] + w.floor_joint + 1e-30))))
                 starts.append(int(k0 + h0))
-        worst = [starts[i] for i in np.argsort(ratio)[::-1][:extra]]
-        fit_st = np.array(sorted(set(w.fit_starts.tolist()) | set(worst)), dtype=int)
         n_fit = w.n_fit
+        # a fitting window is n_fit samples from its start: the second half of the last evaluation window
+        # can start too close to the recording's end for one
+        fits_in = [i for i in np.argsort(ratio)[::-1] if starts[i] + n_fit < len(data.q)]
+        worst = [starts[i] for i in fits_in[:extra]]
+        fit_st = np.array(sorted(set(w.fit_starts.tolist()) | set(worst)), dtype=int)
         real_fit = measured(data, fit_st, n_fit)
 
         def resid(batch):
