@@ -37,5 +37,6 @@ def test_fixed_structure_fit_starts_at_the_nominal(tmp_path):
     rec, _ = conceal.make_case(spec, [], seed=3, duration=6.0)
     np.savez(tmp_path / "c.npz", **rec)
     r = recording.load(tmp_path / "c.npz", spec.joint_names)
-    out = baseline.fixed_structure_fit(r, spec, nominal_model(spec, "ideal"), generations=1, popsize=4)
+    out = baseline.fixed_structure_fit(r, spec, nominal_model(spec, "ideal"), generations=1, popsize=4,
+                                       polish_iters=0)  # the start is what is tested; LM is covered by every fit
     assert out["heldout_rmse"]["fitted"] <= 1.5 * out["heldout_rmse"]["nominal"]
