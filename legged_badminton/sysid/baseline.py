@@ -155,9 +155,8 @@ def fixed_structure_fit(rec: recording.Recording, spec: RobotSpec, nominal, gene
                         popsize: int = 12, sigma0: float = 0.03, polish_iters: int = 4) -> dict:
     """PACE-style: friction + damping + armature on every joint, CMA-ES on the tool's replay (training
     windows) and a Levenberg-Marquardt polish, then the held-out RMSE and the tool's evidence test of that fit
-    against the nominal. The search is local (σ0 = 3 % of each coordinate's range) and the polish is gradient
-    based: CMA-ES alone at σ0 = 0.15 in 18 coordinates (±1.5 N·m of friction on every joint at once) never beat
-    the nominal in 192 samples on any of 6 cases (docs/sysid.md, Baseline)."""
+    against the nominal. The search is local (σ0 = 3 % of each coordinate's range) and the polish gradient
+    based, because a wide CMA-ES alone in 18 coordinates does not converge (docs/sysid.md, Baseline)."""
     from legged_badminton.sysid.confirm import Fitter, make_windows
     from legged_badminton.sysid.data import prepare
     from legged_badminton.sysid.equation import balanced_split, equation_error
@@ -175,10 +174,8 @@ def fixed_structure_fit(rec: recording.Recording, spec: RobotSpec, nominal, gene
     J = data.n_joints
     for e in effs:
         h.effects[e] = list(range(J))
-    # start at the nominal (no friction, damping or armature added), as PACE starts from the nominal model: the
-    # screen's seeds kept 2 % inside the bounds put 0.2 N·m, 0.2 N·m·s/rad and 0.01 kg·m² on every joint, a
-    # training cost 660x the nominal's on a null case, and 16 x 12 CMA-ES samples in 18 coordinates did not
-    # come back (every held-out RMSE of the 2026-12-17 baseline run got worse than the nominal's)
+    # start at the nominal (no friction, damping or armature added), as PACE starts from the nominal model; a
+    # start 2 % inside the bounds on every joint is far worse than the nominal and the fit does not come back
     h.seed = {e: {fx.LIB[e].params[0]: np.zeros(J)} for e in effs}
     h.seed_margin = 0.0
     rec_fit = fitter.fit([h], sigma0=sigma0)[0]

@@ -14,7 +14,7 @@ from legged_badminton.sysid import effects as fx
 from legged_badminton.sysid.data import (EVAL_WINDOW, FIT_WINDOW, Data, covering_windows, fit_windows, measured,
                                          replay_sets, replay_windows, window_errors, windows)
 from legged_badminton.sysid.errors import RecordingError
-from legged_badminton.sysid.evidence import Evidence, evidence, oe_score
+from legged_badminton.sysid.evidence import Evidence, evidence, informative, oe_score
 from legged_badminton.sysid.fit import Hypothesis, fit_lockstep, polish
 from legged_badminton.sysid.screen import Screen, screen
 
@@ -44,6 +44,11 @@ class FitRecord:
     @property
     def label(self) -> str:
         return self.hyp.label()
+
+
+def heldout_segments(data: Data, win: "Windows") -> np.ndarray:
+    """(W,) the experiment each held-out window lies in (its samples are k0+1 .. k0+n)."""
+    return data.seg[np.asarray(win.eval_starts["heldout"]) + 1]
 
 
 @dataclass
@@ -221,9 +226,7 @@ class Fitter:
         a test that the improvement holds beyond that experiment."""
         w = self.win
         diff = np.mean((rec.q_heldout - w.q_nominal) ** 2, axis=1)
-        inf_ = (diff > w.floor_w).any(axis=1)
-        st = np.asarray(w.eval_starts["heldout"])[inf_]
-        return len(np.unique(self.data.seg[st + 1]))  # a window's samples are k0+1 .. k0+n
+        return len(np.unique(heldout_segments(self.data, w)[informative(diff, w.floor_w).any(axis=1)]))
 
     # -- segment cross-validation ----------------------------------------------------------------------
     def segment_cv(self, fits: dict[str, FitRecord], thin: list[str]) -> dict[str, Evidence]:
@@ -265,11 +268,10 @@ class Fitter:
         res = self._fit_folds(fits, folds, fst)
         qe = replay_sets(data, [(r["params"], cover[sg]) for r, (_, sg) in zip(res, folds)], n_fit)
         out = {}
+        # the split's held-out windows leave by experiment, as the folds' do (unit ids past the folds')
+        un_h = len(w.floor_w) + len(folds) + np.unique(heldout_segments(data, w), return_inverse=True)[1]
         for k in thin:
             eb, eh, fl = [w.base_err["heldout"]], [fits[k].err_heldout], [w.floor_w]
-            # the split's held-out windows leave by experiment, as the folds' do (unit ids past the folds')
-            seg_h = data.seg[np.asarray(w.eval_starts["heldout"]) + 1]
-            un_h = len(w.floor_w) + len(folds) + np.unique(seg_h, return_inverse=True)[1]
             df, un = [np.mean((fits[k].q_heldout - w.q_nominal) ** 2, axis=1)], [un_h]
             segs = []
             for f, (kk, sg) in enumerate(folds):

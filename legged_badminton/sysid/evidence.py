@@ -35,6 +35,11 @@ class Evidence:
         return d
 
 
+def informative(diff: np.ndarray, floor_w: np.ndarray) -> np.ndarray:
+    """(W, J) elements where two replays differ (mean squared difference ``diff``) by more than the floor."""
+    return diff > floor_w
+
+
 def evidence(err_base: np.ndarray, err_hyp: np.ndarray, floor_w: np.ndarray, q_base: np.ndarray | None = None,
              q_hyp: np.ndarray | None = None, diff: np.ndarray | None = None,
              units: np.ndarray | None = None) -> Evidence:
@@ -61,7 +66,7 @@ def evidence(err_base: np.ndarray, err_hyp: np.ndarray, floor_w: np.ndarray, q_b
     f = floor_w.mean(axis=1)
     if q_base is not None and q_hyp is not None:
         diff = np.mean((q_hyp - q_base) ** 2, axis=1)
-    inf_ = diff > floor_w if diff is not None else np.ones(err_base.shape, bool)  # (W, J)
+    inf_ = informative(diff, floor_w) if diff is not None else np.ones(err_base.shape, bool)  # (W, J)
     units = np.arange(W) if units is None else np.asarray(units)
     num = np.sum(np.where(inf_, err_base + floor_w, 0.0), axis=1)  # (W,) sums over informative joints
     den = np.sum(np.where(inf_, err_hyp + floor_w, 0.0), axis=1)
