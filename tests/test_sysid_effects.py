@@ -127,3 +127,28 @@ def test_fitting_no_hypothesis_is_a_no_op():
     assert fit.fit_lockstep([], lambda batch: calls.append(batch)) == []
     fit.polish([], [], lambda batch: calls.append(batch))
     assert calls == []
+
+
+def test_seed_check_promotes_helpful_seeds_and_keeps_the_screen_order_otherwise():
+    """The replay's seed check moves effects whose seed lowers the fitting error to the front; seeds that raise
+    it keep the screen's order (under the project nominal an encoder offset's seed, spread over the belt's two
+    joints, made the error 34x worse and pushed the true effect out of the fitted top 3)."""
+    from legged_badminton.sysid.confirm import Fitter
+
+    names = ["encoder_offset", "gain_mismatch", "backlash", "armature", "coulomb_friction"]
+    gains = {"encoder_offset": -33.0, "gain_mismatch": -25.0, "backlash": 0.03, "armature": 0.07,
+             "coulomb_friction": -1.0}
+
+    class _Stub(Fitter):
+        def __init__(self):
+            pass
+
+        def hypothesis(self, effs, seed_from=None, screens=None):
+            return fit.Hypothesis({e: [0] for e in effs}, 6)
+
+        def _cost(self, batch):
+            # the last set is the base; each other set carries one effect
+            return np.array([1.0 - gains[next(iter(p))] if p else 1.0 for _, p in batch])
+
+    order = _Stub().rank_seeds(names, log=lambda m: None)
+    assert order == ["armature", "backlash", "encoder_offset", "gain_mismatch", "coulomb_friction"]

@@ -152,9 +152,11 @@ class Fitter:
 
     def rank_seeds(self, names: list[str], base: dict | None = None, screens: dict | None = None,
                    log=print) -> list[str]:
-        """``names`` ordered by how much their screen seed, added to ``base`` (fitted effects kept), lowers the
-        output error on the fitting windows (one batched replay): the equation error proposes, the replay
-        checks where the seed points. Ties keep the screen's order."""
+        """``names`` with the effects whose screen seed, added to ``base`` (fitted effects kept), lowers the
+        output error on the fitting windows (one batched replay) first, by that gain: the equation error
+        proposes, the replay checks where the seed points. A seed that raises the error says little about its
+        effect (the fit starts at the nominal; a seed can be too large or spread over coupled joints, as an
+        encoder offset through the belt is), so those keep the screen's order, after the helpful ones."""
         if len(names) <= 1:
             return list(names)
         hyps = [self.hypothesis([n], screens=screens) for n in names]
@@ -163,7 +165,8 @@ class Fitter:
         gain = cost[-1] - cost[:-1]
         log("seed check (output-error gain on the fitting windows): "
             + ", ".join(f"{n} {g:.3g}" for n, g in zip(names, gain)))
-        return [names[i] for i in sorted(range(len(names)), key=lambda i: (-gain[i], i))]
+        helps = sorted((i for i in range(len(names)) if gain[i] > 0), key=lambda i: (-gain[i], i))
+        return [names[i] for i in helps] + [n for i, n in enumerate(names) if gain[i] <= 0]
 
     def evaluate(self, param_sets: list[dict], splits=("heldout",)) -> dict:
         """Window errors per split and the trajectories (``q_<split>``)."""

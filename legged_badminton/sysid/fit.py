@@ -82,9 +82,9 @@ class Hypothesis:
         x = []
         for eff, pname, j, lo, hi in self.coords():
             v = params.get(eff, {}).get(pname)
-            if v is None:
+            if v is None:  # not given: the effect's null value (a scalar, also for per-joint parameters)
                 v = LIB[eff].null[LIB[eff].params.index(pname)]
-            v = float(v if j is None else np.asarray(v)[j])
+            v = float(v if j is None or np.ndim(v) == 0 else np.asarray(v)[j])
             v = (hi if v > 0 else lo) if not np.isfinite(v) else v  # +inf (no limit) -> the loosest bound
             x.append(_to_unit(min(max(v, lo), hi), lo, hi, pname))
         return np.clip(np.array(x), self.seed_margin, 1.0 - self.seed_margin)
