@@ -6,7 +6,7 @@ import numpy as np
 from legged_badminton.sysid.confirm import FitRecord
 from legged_badminton.sysid.evidence import evidence
 from legged_badminton.sysid.fit import Hypothesis
-from legged_badminton.sysid.select import confounds, prefer_simpler
+from legged_badminton.sysid.select import confounds, prefer_rival
 
 NAMES = ("SH_ROT", "SH_FLE", "EL_FLE", "FA_ROT", "WRIST_1", "WRIST_2")
 
@@ -37,7 +37,7 @@ def test_pair_with_a_confusable_partner_is_reported_and_the_simpler_taken():
     fits = {"payload_mass+gain_mismatch": _rec({"payload_mass": [], "gain_mismatch": [2]}, e1, base, floor),
             "payload_mass+viscous_damping": _rec({"payload_mass": [], "viscous_damping": [2]}, e2, base, floor,
                                                  replaces=("gain_mismatch", "viscous_damping"))}
-    sel = prefer_simpler(fits, "payload_mass+gain_mismatch", ["payload_mass+viscous_damping"], floor, log=lambda m: None)
+    sel = prefer_rival(fits, "payload_mass+gain_mismatch", ["payload_mass+viscous_damping"], floor, log=lambda m: None)
     assert sel == "payload_mass+viscous_damping"  # 2 parameters instead of 3, indistinguishable
     conf = confounds(fits, list(fits), sel, NAMES, floor)
     c = [x for x in conf if x["kind"] == "held-out evidence indistinguishable"]
@@ -48,7 +48,7 @@ def test_pair_with_a_confusable_partner_is_reported_and_the_simpler_taken():
     # separable data: no confound, the better fit stays
     fits["payload_mass+viscous_damping"].err_heldout = e1 * 30
     fits["payload_mass+viscous_damping"].evidence = evidence(base, e1 * 30, floor)
-    assert prefer_simpler(fits, "payload_mass+gain_mismatch", ["payload_mass+viscous_damping"], floor,
+    assert prefer_rival(fits, "payload_mass+gain_mismatch", ["payload_mass+viscous_damping"], floor,
                           log=lambda m: None) == "payload_mass+gain_mismatch"
 
 
@@ -64,3 +64,43 @@ def test_parameter_correlations_are_grouped_per_pair_of_effects():
     assert len(conf) == 1 and conf[0]["kind"] == "parameter correlation" and len(conf[0]["params"]) == 2
     assert conf[0]["separate"].endswith("--separate gain_mismatch,gain_mismatch --joints SH_FLE,EL_FLE "
                                         "--out separate_gain_mismatch_gain_mismatch.npz")
+
+
+def test_parsimony_needs_equivalence_not_a_failed_difference_test():
+    """Few uneven held-out windows: a simpler single 5x worse on average is not significantly different from
+    the best one (two-sided t), yet it is not shown to fit as well, so the best one stays (n110/case001:
+    an actuation delay taken for viscous damping that a kd scale fitted far better)."""
+    from legged_badminton.sysid.evidence import equivalent, indistinguishable
+    from legged_badminton.sysid.select import select_single
+    W = 4
+    floor = np.full((W, 6), 1e-9)
+    base = np.full((W, 6), 1e-4)
+    best = np.full((W, 6), 2e-9)
+    worse = best * np.array([1.0, 1.2, 30.0, 60.0])[:, None]  # large on two windows only
+    assert indistinguishable(worse, best, floor)[0] and not equivalent(worse, best, floor)[0]
+    fits = {"gain_mismatch": _rec({"gain_mismatch": [1, 2]}, best, base, floor),
+            "payload_mass": _rec({"payload_mass": []}, worse, base, floor)}
+    assert all(f.evidence.passed for f in fits.values())
+    assert select_single(fits, list(fits), floor, log=lambda m: None) == "gain_mismatch"
+    near = best * np.array([1.0, 1.1, 0.9, 1.05])[:, None]  # within noise: the simpler one is taken
+    fits["payload_mass"] = _rec({"payload_mass": []}, near, base, floor)
+    assert equivalent(near, best, floor)[0]
+    assert select_single(fits, list(fits), floor, log=lambda m: None) == "payload_mass"
+
+
+def test_a_partner_that_fits_far_better_replaces_the_simpler_selected_one():
+    """Parsimony took viscous damping first (one parameter per joint); its confusable partner, a kd scale fitted
+    afterwards, removes most of what damping leaves: the better fit is taken despite more parameters."""
+    rng = np.random.default_rng(1)
+    W = 8
+    floor = np.full((W, 6), 1e-9)
+    base = np.full((W, 6), 1e-5)
+    damp = 1e-7 * rng.uniform(1.0, 1.5, (W, 6))
+    gain = 1e-9 * rng.uniform(1.0, 1.5, (W, 6))
+    fits = {"viscous_damping": _rec({"viscous_damping": [2]}, damp, base, floor),
+            "gain_mismatch": _rec({"gain_mismatch": [2]}, gain, base, floor,
+                                  replaces=("viscous_damping", "gain_mismatch"))}
+    assert prefer_rival(fits, "viscous_damping", ["gain_mismatch"], floor, log=lambda m: None) == "gain_mismatch"
+    fits["gain_mismatch"] = _rec({"gain_mismatch": [2]}, damp * rng.uniform(0.9, 1.1, (W, 6)), base, floor,
+                                 replaces=("viscous_damping", "gain_mismatch"))
+    assert prefer_rival(fits, "viscous_damping", ["gain_mismatch"], floor, log=lambda m: None) == "viscous_damping"

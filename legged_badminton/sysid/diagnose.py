@@ -14,7 +14,7 @@
    held-out (window, joint) elements where its replay differs from the base's and with any one unit left out,
    exceeds log 2, and the overall held-out RMSE improves. A single that changes fewer than two held-out
    windows gets leave-one-experiment-out evidence from segment cross-validation (``Fitter.segment_cv``).
-5. Select (``select``): the best passing single (parsimony among indistinguishable rivals), then a second
+5. Select (``select``): the best passing single (parsimony among rivals shown equivalent), then a second
    effect screened on the residual the first leaves, tested against the nominal, the single fits and the
    pair without either effect. Otherwise: "no significant missing effect"."""
 
@@ -33,7 +33,7 @@ from legged_badminton.sysid.evidence import evidence  # noqa: F401
 from legged_badminton.sysid.recording import Recording
 from legged_badminton.sysid.screen import Screen, screen
 from legged_badminton.sysid.select import (confounds, contribution_order, fit_pairs, fit_partners,  # noqa: F401
-                                           plan_pairs, prefer_simpler, select_pair, select_single)
+                                           plan_pairs, prefer_rival, select_pair, select_single)
 from legged_badminton.sysid.sim import Nominal, RobotSpec
 from legged_badminton.sysid.evidence import left_over
 from legged_badminton.sysid.verdict import WITHIN, Verdict, decide
@@ -108,7 +108,7 @@ def diagnose(rec: Recording, spec: RobotSpec, nominal: Nominal, generations: int
             ref = chosen
         selected_label = chosen
     partners = fit_partners(fitter, fits, selected_label, log)
-    chosen = prefer_simpler(fits, selected_label, partners, win.floor_w, log)
+    chosen = prefer_rival(fits, selected_label, partners, win.floor_w, log)
     if chosen != selected_label:
         selected_label = ref = chosen
     q_train = _refine(fitter, fits, selected_label, log)

@@ -102,6 +102,21 @@ def indistinguishable(err_a: np.ndarray, err_b: np.ndarray, floor_w: np.ndarray)
     return abs(tstat) < float(student_t.ppf(0.975, n - 1)), tstat
 
 
+def equivalent(err_simple: np.ndarray, err_best: np.ndarray, floor_w: np.ndarray,
+               margin: float = LOG2) -> tuple[bool, float]:
+    """Is the simpler hypothesis shown to fit the held-out windows about as well as the best one? One-sided
+    95 % upper bound of the mean floor-regularised log MSE ratio (simple over best) below ``margin`` (a factor
+    2, the pass threshold). Parsimony needs this, not a failed difference test: with few, uneven windows a
+    t test cannot tell a 5x worse fit from the best one. Returns the verdict and the upper bound."""
+    f = floor_w.mean(axis=1)
+    d = np.log((err_simple.mean(axis=1) + f) / (err_best.mean(axis=1) + f))
+    n = len(d)
+    if n < 2:
+        return False, float("inf")
+    ucb = float(d.mean() + student_t.ppf(0.95, n - 1) * d.std(ddof=1) / np.sqrt(n))
+    return ucb < margin, ucb
+
+
 def oe_score(err_h: np.ndarray, err_0: np.ndarray) -> float:
     """Share of the pooled held-out MSE removed: 1 - MSE_hyp / MSE_base (all joints, all windows)."""
     return float(1 - (np.mean(err_h) + 1e-14) / (np.mean(err_0) + 1e-14))

@@ -1,10 +1,10 @@
 """Stage 4, select: which fitted hypothesis explains the recording.
 
-A single is selected when its held-out evidence passes (``evidence.evidence``); of rivals the held-out data
-cannot separate, the one with fewer parameters. A second effect (forward selection with a backward check)
-is screened on the residual the first leaves and must pass the same test against the nominal, against each
-single fit and against the pair without either effect. Confounds are reported with the experiment that
-would separate them."""
+A single is selected when its held-out evidence passes (``evidence.evidence``); a rival with fewer parameters
+replaces it only when shown to fit the held-out data about as well (``evidence.equivalent``). A second
+effect (forward selection with a backward check) is screened on the residual the first leaves and must pass
+the same test against the nominal, against each single fit and against the pair without either effect.
+Confounds are reported with the experiment that would separate them."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ import numpy as np
 from legged_badminton.sysid import effects as fx
 from legged_badminton.sysid.confirm import FitRecord, Fitter
 from legged_badminton.sysid.equation import given
-from legged_badminton.sysid.evidence import evidence, indistinguishable, left_over, oe_score
+from legged_badminton.sysid.evidence import equivalent, evidence, indistinguishable, left_over, oe_score
 from legged_badminton.sysid.screen import screen
 from legged_badminton.sysid.separate import advice
 
@@ -25,16 +25,16 @@ def _n_par(f: FitRecord) -> int:
 
 
 def select_single(fits: dict[str, FitRecord], labels: list[str], floor_w: np.ndarray, log=print) -> str | None:
-    """The passing single with the largest held-out gain, or a simpler one the held-out data cannot tell
-    apart from it (e.g. viscous damping vs a kd scale with kp at 1, when qd_cmd = 0)."""
+    """The passing single with the largest held-out gain, or a simpler one shown equivalent to it on the
+    held-out data (e.g. viscous damping vs a kd scale with kp at 1, when qd_cmd = 0)."""
     order = sorted(labels, key=lambda k: -fits[k].evidence.gain)
     passed = [k for k in order if fits[k].evidence.passed]
     best = passed[0] if passed else None
     if best:
         ties = [k for k in passed[1:] if _n_par(fits[k]) < _n_par(fits[best])
-                and indistinguishable(fits[k].err_heldout, fits[best].err_heldout, floor_w)[0]]
+                and equivalent(fits[k].err_heldout, fits[best].err_heldout, floor_w)[0]]
         if ties:
-            log(f"  {ties[0]} is indistinguishable from {best} on held-out data with fewer parameters")
+            log(f"  {ties[0]} fits the held-out data at least as well as {best} with fewer parameters")
             best = min(ties, key=lambda k: (_n_par(fits[k]), -fits[k].evidence.gain))
     return best
 
@@ -128,13 +128,13 @@ def fit_pairs(fx_: Fitter, fits: dict[str, FitRecord], plan: PairPlan, ref: str 
 
 def select_pair(fits: dict[str, FitRecord], pair_labels: list[str], late: list[str], selected: str | None,
                 floor_w: np.ndarray, log=print) -> str | None:
-    """Of passing pairs the largest gain, or a simpler indistinguishable one; if no pair passes, a single
+    """Of passing pairs the largest gain, or a simpler equivalent one; if no pair passes, a single
     fitted only in the pair stage replaces the selected one when its held-out gain is larger."""
     ok = sorted((k for k in pair_labels if fits[k].pair_passed), key=lambda k: -fits[k].evidence.gain)
     if ok:
         best = ok[0]
         ties = [k for k in ok[1:] if _n_par(fits[k]) < _n_par(fits[best])
-                and indistinguishable(fits[k].err_heldout, fits[best].err_heldout, floor_w)[0]]
+                and equivalent(fits[k].err_heldout, fits[best].err_heldout, floor_w)[0]]
         return min(ties, key=lambda k: (_n_par(fits[k]), -fits[k].evidence.gain)) if ties else best
     late = sorted((e for e in late if fits[e].evidence.passed), key=lambda k: -fits[k].evidence.gain)
     if late and (selected is None or fits[late[0]].evidence.gain > fits[selected].evidence.gain):
@@ -184,18 +184,28 @@ def fit_partners(fx_: Fitter, fits: dict[str, FitRecord], selected: str | None, 
     return [r.label for r in recs]
 
 
-def prefer_simpler(fits: dict[str, FitRecord], selected: str | None, rivals: list[str], floor_w: np.ndarray,
-                   log=print) -> str | None:
-    """A passing rival with fewer parameters that the held-out data cannot tell apart from the selected
-    hypothesis replaces it (parsimony, as among the first singles)."""
+def prefer_rival(fits: dict[str, FitRecord], selected: str | None, rivals: list[str], floor_w: np.ndarray,
+                 log=print) -> str | None:
+    """The confusable-partner rivals against the selected hypothesis: a passing rival that improves on it
+    beyond the pass test (``evidence`` of the rival over the selected) replaces it, the largest gain first;
+    otherwise a passing rival with fewer parameters shown equivalent to it replaces it (parsimony, as among
+    the first singles)."""
     if not selected:
         return selected
-    ties = [k for k in rivals if fits[k].evidence.passed and _n_par(fits[k]) < _n_par(fits[selected])
-            and indistinguishable(fits[k].err_heldout, fits[selected].err_heldout, floor_w)[0]]
+    sel = fits[selected]
+    ok = [k for k in rivals if fits[k].evidence.passed]
+    better = [k for k in ok if evidence(sel.err_heldout, fits[k].err_heldout, floor_w, sel.q_heldout,
+                                        fits[k].q_heldout).passed]
+    if better:
+        best = max(better, key=lambda k: fits[k].evidence.gain)
+        log(f"  {best} fits the held-out data better than {selected}")
+        return best
+    ties = [k for k in ok if _n_par(fits[k]) < _n_par(sel)
+            and equivalent(fits[k].err_heldout, sel.err_heldout, floor_w)[0]]
     if not ties:
         return selected
     best = min(ties, key=lambda k: (_n_par(fits[k]), -fits[k].evidence.gain))
-    log(f"  {best} is indistinguishable from {selected} on held-out data with fewer parameters")
+    log(f"  {best} fits the held-out data at least as well as {selected} with fewer parameters")
     return best
 
 
