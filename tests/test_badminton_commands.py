@@ -15,9 +15,10 @@ from test_badminton_env import small_badminton_cfg
 
 @pytest.fixture(scope="module")
 def run():
-    """Two envs through one whole episode (3 targets: 9 s): every swing's record, and the next target seen before
-    each."""
-    cfg = small_badminton_cfg(2, standing_ratio=0.0, targets_per_episode=3)
+    """Two envs through one whole episode (3 targets on a compressed schedule: 4 s; the paper's schedule is checked
+    on the config in test_swing_config_validation): every swing's record, and the next target seen before each."""
+    cfg = small_badminton_cfg(2, standing_ratio=0.0, targets_per_episode=3, first_swing_s=(0.5, 0.8),
+                              swing_interval_s=(0.5, 0.5))
     env = get_task("anymal_badminton").env_class(cfg, device="cpu")
     swing = env.command("swing")
     rec = {"steps": [], "pos": [], "vel": [], "normal": [], "v_in": [], "params": [], "pre_next": [], "env": []}
@@ -39,13 +40,13 @@ def run():
     return env, rec
 
 
-def test_all_targets_two_seconds_apart_inside_the_episode(run):
+def test_all_targets_on_schedule_inside_the_episode(run):
     env, rec = run
     for e in range(2):
         steps = [s for s, i in zip(rec["steps"], rec["env"]) if i == e]
         assert len(steps) == 3
-        assert 200 <= steps[0] <= 300  # first swing 2-3 s after the reset
-        assert [b - a for a, b in zip(steps, steps[1:])] == [200] * 2  # 2 s apart
+        assert 50 <= steps[0] <= 80  # first swing first_swing_s (0.5-0.8 s) after the reset
+        assert [b - a for a, b in zip(steps, steps[1:])] == [50] * 2  # swing_interval_s apart
         assert steps[-1] <= env.max_episode_length - 200  # the standing phase after the last swing
     assert not env.command("swing").has_target.any()  # after the last swing: stand still
 

@@ -160,3 +160,26 @@ def test_pair_is_listed_by_held_out_contribution():
                         "pair without coulomb_friction": NS(gain=3e-5), "viscous_damping": NS(gain=2e-5)})
     assert contribution_order(f) == ["coulomb_friction", "viscous_damping"]
     assert contribution_order(NS(hyp=h, over={})) == ["viscous_damping", "coulomb_friction"]  # a single: as fitted
+
+
+def test_a_fit_resting_on_one_window_is_a_lead_in_the_unexplained_verdict_not_a_selection():
+    """i108/case007: a torque limit reached in one held-out experiment removes nearly all the held-out MSE but
+    fails the leave-one-out bound; the verdict stays 'not explained' and names it as a lead."""
+    from types import SimpleNamespace
+
+    from legged_badminton.sysid.verdict import _lead_text, resting_on_one_unit
+
+    floor = np.full((6, 6), 1e-8)
+    base = floor.copy()
+    base[0] = 100 * floor[0]  # the limit acts in one window only
+    hyp = floor.copy()
+    ev = evidence(base, hyp, floor)
+    assert not ev.passed and ev.log_ratio > np.log(2) >= ev.log_ratio_lcb
+    spread = evidence(base * 3, hyp, floor)  # an improvement everywhere passes and is no lead
+    assert spread.passed
+    fits = {"torque_limit": SimpleNamespace(evidence=ev), "coulomb_friction": SimpleNamespace(evidence=spread),
+            "backlash": SimpleNamespace(evidence=evidence(base, base * 0.9, floor))}
+    leads = resting_on_one_unit(fits, selected_label=None)
+    assert [d["hypothesis"] for d in leads] == ["torque_limit"] and leads[0]["share"] > 0.9
+    assert "torque_limit removes 9" in _lead_text(leads) and "would decide" in _lead_text(leads)
+    assert resting_on_one_unit(fits, selected_label="torque_limit") == []

@@ -36,7 +36,7 @@ from legged_badminton.sysid.select import (confounds, contribution_order, fit_pa
                                            plan_pairs, prefer_rival, select_pair, select_single)
 from legged_badminton.sysid.sim import Nominal, RobotSpec
 from legged_badminton.sysid.evidence import left_over
-from legged_badminton.sysid.verdict import WITHIN, Verdict, decide
+from legged_badminton.sysid.verdict import WITHIN, Verdict, decide, resting_on_one_unit
 
 TOP_K = 3
 POOL = 6  # screened effects whose seeds are checked in the replay before the top k are fitted
@@ -165,7 +165,8 @@ def _result(data: Data, scr: Screen, win: Windows, fitter: Fitter, fits: dict[st
     names = [s_["effect"] for s_ in selected] + [f"{s_['effect']} (re-tuned)" for s_ in retuned]
     verdict = decide(data, names, rmse, {"nominal": base_err, "fitted": fitted_err},
                      {"heldout": win.floor_w, "train": win.floor_train},
-                     {"heldout": (st, n_ev, qf), "train": (win.eval_starts["train"], n_ev, q_tr)})
+                     {"heldout": (st, n_ev, qf), "train": (win.eval_starts["train"], n_ev, q_tr)},
+                     resting_on_one_unit(fits, selected_label))
     return Diagnosis(scr, _hypotheses(data, scr, fits), selected, rmse, conf, split, fits, data, traces, floor_out,
                      retuned, signatures, verdict)
 

@@ -65,6 +65,10 @@ def _markdown(rep: dict) -> str:
             L.append(f"- {j} error by band: " + ", ".join(f"{k} {v:.0%}" for k, v in b.items()))
         for j, c in w["conditions"].items():
             L.append(f"- {j} error RMS in condition / overall: " + ", ".join(f"{k} {v:.2f}" for k, v in c.items()))
+        for d in w.get("leads", []):
+            L.append(f"- lead, not evidence: {d['hypothesis']} removes {d['share']:.0%} of the held-out MSE, but "
+                     f"the improvement rests on one held-out window or experiment ({d['windows']} informative); "
+                     "record more experiments that excite it")
         L.append("")
     L += ["## Selected effects", ""]
     if not rep["selected"]:

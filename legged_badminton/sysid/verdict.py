@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from legged_badminton.sysid.evidence import left_over
+from legged_badminton.sysid.evidence import LOG2, left_over
 
 WITHIN = 2.0  # pooled MSE / floor a complete model may leave (it leaves about 1)
 BANDS = ((0.0, 0.5), (0.5, 2.0), (2.0, 5.0), (5.0, 20.0), (20.0, 200.0))
@@ -94,9 +94,40 @@ def _where(data, splits: dict, top: int = 3) -> dict:
     return {"joints": joints, "windows": windows, "bands": bands, "conditions": conditions}
 
 
-def decide(data, effects: list[str], rmse: dict, errs: dict, floors: dict, replays: dict) -> Verdict:
+def resting_on_one_unit(fits: dict, selected_label: str | None, share: float = 0.5) -> list[dict]:
+    """Fitted hypotheses that failed only the leave-one-out bound: their pooled held-out log-ratio clears
+    log 2, they remove at least ``share`` of the held-out MSE, but with their best window (or experiment)
+    left out they do not (an effect that acts in one held-out experiment, e.g. a torque limit reached in one
+    fast move). Not evidence; a lead, with what would decide it."""
+    out = []
+    for k, f in fits.items():
+        ev = f.evidence
+        if k == selected_label or ev is None or ev.passed or getattr(f, "replaces", None):
+            continue
+        if ev.log_ratio > LOG2 >= ev.log_ratio_lcb and ev.share >= share and ev.gain > ev.floor \
+                and ev.rmse_hyp < ev.rmse_base:
+            out.append({"hypothesis": k, "share": round(float(ev.share), 3), "windows": int(ev.windows),
+                        "log_ratio": round(float(ev.log_ratio), 2),
+                        "log_ratio_lcb": round(float(ev.log_ratio_lcb), 2) if np.isfinite(ev.log_ratio_lcb) else None})
+    out.sort(key=lambda d: -d["share"])
+    return out
+
+
+def _lead_text(leads: list[dict]) -> str:
+    if not leads:
+        return ""
+    d = leads[0]
+    lcb = f"{d['log_ratio_lcb']:.2f}" if d["log_ratio_lcb"] is not None else "undefined"
+    return (f"; {d['hypothesis']} removes {d['share']:.0%} of the held-out MSE, but the improvement rests on one "
+            f"held-out window or experiment ({d['windows']} informative, leave-one-out log-ratio {lcb} <= log 2): "
+            f"a recording that excites it in more experiments would decide")
+
+
+def decide(data, effects: list[str], rmse: dict, errs: dict, floors: dict, replays: dict,
+           leads: list[dict] | None = None) -> Verdict:
     """``errs``/``floors``: {"nominal"|"fitted": {"heldout"|"train": (W, J)}} and {split: (W, J)};
-    ``replays``: {split: (starts, n, q_fitted)} for locating what is left."""
+    ``replays``: {split: (starts, n, q_fitted)} for locating what is left; ``leads``: hypotheses whose
+    improvement rests on one held-out unit (``resting_on_one_unit``), named in an unexplained verdict."""
     over = {m: {s: round(_ratio(errs[m][s], floors[s]), 2) for s in ("heldout", "train")} for m in errs}
     a, b = rmse["nominal"]["heldout"]["overall"], rmse["fitted"]["heldout"]["overall"]
     fit_ok = max(over["fitted"].values()) <= WITHIN
@@ -115,5 +146,7 @@ def decide(data, effects: list[str], rmse: dict, errs: dict, floors: dict, repla
                    f"{w['over_floor']:.0f}x)" for w in where["windows"])
     text = (f"{part}mismatch not explained by the candidates: {over['fitted']['heldout']:.1f}x (held-out) and "
             f"{over['fitted']['train']:.1f}x (training) the numerical floor in MSE; joints {js}"
-            + (f"; largest in {ws}" if ws else ""))
+            + (f"; largest in {ws}" if ws else "") + _lead_text(leads or []))
+    if leads:
+        where["leads"] = leads
     return Verdict(UNEXPLAINED, text, list(effects), over, where)
