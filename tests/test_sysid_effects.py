@@ -79,6 +79,20 @@ def test_replay_matches_truth_and_friction_changes_it():
     assert err_fric > 2 * err_null
 
 
+def test_truth_and_replay_soften_friction_alike_after_armature_and_mass_change():
+    """MuJoCo's frictionloss softness comes from dof_invweight0, compiled from the inertia: the truth must
+    recompute it after adding the project's armature and a payload, as the replay's solver does (the bare
+    arm's value made the truth's wrist friction 9-14x softer, a gap no hidden effect could explain)."""
+    spec = robot_spec("dynaarm")
+    nom = nominal_model(spec, "project")
+    truth = TruthSim(spec, {"payload_mass": {"mass": 0.4}}, base=nom)
+    rep = BatchedReplay(spec, nom, 1, 0.01)
+    p = null_params(1, 6)
+    p["mass"][:] = 0.4
+    rep.set_params(p, spec.kp, spec.kd)
+    assert np.allclose(truth.m.dof_invweight0, rep.solver.mjw_model.dof_invweight0.numpy()[0], rtol=1e-3)
+
+
 def test_sysid_drive_kernel_matches_the_actuator_kernel():
     """Both kernels call actuators.model.motor_torque: same torques for the project's DynaArm (belt, DC clip)."""
     from types import SimpleNamespace

@@ -74,6 +74,10 @@ class TruthSim:
         self.m.dof_armature[:] += self.p["armature"]
         bid = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_BODY, spec.payload_body)
         self.m.body_mass[bid] += self.p["mass"]  # point mass at the racket's centre of mass
+        # recompute the constants compiled from the inertia (dof_invweight0 sets the frictionloss constraint's
+        # softness): edited armature or mass would otherwise keep the bare arm's, 9-14x softer friction on the
+        # wrist joints than the replay, whose solver recomputes them when the model changes
+        mujoco.mj_setConst(self.m, self.d)
         names = spec.joint_names
         self.sh, self.el = names.index(spec.belt_pair[0]), names.index(spec.belt_pair[1])
 
