@@ -40,7 +40,7 @@ setup(
     packages=find_packages(include=["legged_badminton", "legged_badminton.*"]),
     python_requires=">=3.11",
     install_requires=INSTALL_REQUIRES,
-    extras_require={"test": ["pytest", "pytest-timeout"]},
+    extras_require={"test": ["pytest", "pytest-timeout", "pytest-xdist"]},
     entry_points={"console_scripts": CONSOLE_SCRIPTS},
     include_package_data=True,
     # shipped perception data: default noise-model coefficients and the documented synthetic calibration set
