@@ -34,8 +34,9 @@ def select_single(fits: dict[str, FitRecord], labels: list[str], floor_w: np.nda
         ties = [k for k in passed[1:] if _n_par(fits[k]) < _n_par(fits[best])
                 and equivalent(fits[k].err_heldout, fits[best].err_heldout, floor_w)[0]]
         if ties:
-            log(f"  {ties[0]} fits the held-out data at least as well as {best} with fewer parameters")
-            best = min(ties, key=lambda k: (_n_par(fits[k]), -fits[k].evidence.gain))
+            simple = min(ties, key=lambda k: (_n_par(fits[k]), -fits[k].evidence.gain))
+            log(f"  {simple} fits the held-out data at least as well as {best} with fewer parameters")
+            best = simple
     return best
 
 
