@@ -91,10 +91,15 @@ def evidence(err_base: np.ndarray, err_hyp: np.ndarray, floor_w: np.ndarray, q_b
                     passed=bool(lcb > LOG2 and gain > f.mean() and eh.mean() < eb.mean()))
 
 
+def _log_mse_ratios(err_a: np.ndarray, err_b: np.ndarray, floor_w: np.ndarray) -> np.ndarray:
+    """(W,) per held-out window: log of a's over b's mean squared error, each plus the window's floor."""
+    f = floor_w.mean(axis=1)
+    return np.log((err_a.mean(axis=1) + f) / (err_b.mean(axis=1) + f))
+
+
 def indistinguishable(err_a: np.ndarray, err_b: np.ndarray, floor_w: np.ndarray) -> tuple[bool, float]:
     """Paired two-sided t test (95 %) of the floor-regularised log MSE of two hypotheses over held-out windows."""
-    f = floor_w.mean(axis=1)
-    d = np.log((err_a.mean(axis=1) + f) / (err_b.mean(axis=1) + f))
+    d = _log_mse_ratios(err_a, err_b, floor_w)
     n = len(d)
     if n < 2:
         return True, 0.0
@@ -108,8 +113,7 @@ def equivalent(err_simple: np.ndarray, err_best: np.ndarray, floor_w: np.ndarray
     95 % upper bound of the mean floor-regularised log MSE ratio (simple over best) below ``margin`` (a factor
     2, the pass threshold). Parsimony needs this, not a failed difference test: with few, uneven windows a
     t test cannot tell a 5x worse fit from the best one. Returns the verdict and the upper bound."""
-    f = floor_w.mean(axis=1)
-    d = np.log((err_simple.mean(axis=1) + f) / (err_best.mean(axis=1) + f))
+    d = _log_mse_ratios(err_simple, err_best, floor_w)
     n = len(d)
     if n < 2:
         return False, float("inf")

@@ -24,19 +24,24 @@ def _n_par(f: FitRecord) -> int:
     return len(f.hyp.coords())
 
 
+def _simpler_equivalent(fits: dict[str, FitRecord], best: str, rivals: list[str], floor_w: np.ndarray) -> str | None:
+    """Parsimony: of the rivals with fewer parameters than ``best`` shown equivalent to it on the held-out data
+    (``evidence.equivalent``), the one with the fewest parameters (then the largest gain); None if there is none."""
+    ties = [k for k in rivals if _n_par(fits[k]) < _n_par(fits[best])
+            and equivalent(fits[k].err_heldout, fits[best].err_heldout, floor_w)[0]]
+    return min(ties, key=lambda k: (_n_par(fits[k]), -fits[k].evidence.gain)) if ties else None
+
+
 def select_single(fits: dict[str, FitRecord], labels: list[str], floor_w: np.ndarray, log=print) -> str | None:
     """The passing single with the largest held-out gain, or a simpler one shown equivalent to it on the
     held-out data (e.g. viscous damping vs a kd scale with kp at 1, when qd_cmd = 0)."""
     order = sorted(labels, key=lambda k: -fits[k].evidence.gain)
     passed = [k for k in order if fits[k].evidence.passed]
     best = passed[0] if passed else None
-    if best:
-        ties = [k for k in passed[1:] if _n_par(fits[k]) < _n_par(fits[best])
-                and equivalent(fits[k].err_heldout, fits[best].err_heldout, floor_w)[0]]
-        if ties:
-            simple = min(ties, key=lambda k: (_n_par(fits[k]), -fits[k].evidence.gain))
-            log(f"  {simple} fits the held-out data at least as well as {best} with fewer parameters")
-            best = simple
+    simple = _simpler_equivalent(fits, best, passed[1:], floor_w) if best else None
+    if simple:
+        log(f"  {simple} fits the held-out data at least as well as {best} with fewer parameters")
+        best = simple
     return best
 
 
@@ -133,10 +138,7 @@ def select_pair(fits: dict[str, FitRecord], pair_labels: list[str], late: list[s
     fitted only in the pair stage replaces the selected one when its held-out gain is larger."""
     ok = sorted((k for k in pair_labels if fits[k].pair_passed), key=lambda k: -fits[k].evidence.gain)
     if ok:
-        best = ok[0]
-        ties = [k for k in ok[1:] if _n_par(fits[k]) < _n_par(fits[best])
-                and equivalent(fits[k].err_heldout, fits[best].err_heldout, floor_w)[0]]
-        return min(ties, key=lambda k: (_n_par(fits[k]), -fits[k].evidence.gain)) if ties else best
+        return _simpler_equivalent(fits, ok[0], ok[1:], floor_w) or ok[0]
     late = sorted((e for e in late if fits[e].evidence.passed), key=lambda k: -fits[k].evidence.gain)
     if late and (selected is None or fits[late[0]].evidence.gain > fits[selected].evidence.gain):
         log(f"  {late[0]} (fitted alone with the pairs) passes with a larger held-out gain than {selected}")
@@ -201,13 +203,11 @@ def prefer_rival(fits: dict[str, FitRecord], selected: str | None, rivals: list[
         best = max(better, key=lambda k: fits[k].evidence.gain)
         log(f"  {best} fits the held-out data better than {selected}")
         return best
-    ties = [k for k in ok if _n_par(fits[k]) < _n_par(sel)
-            and equivalent(fits[k].err_heldout, sel.err_heldout, floor_w)[0]]
-    if not ties:
+    simple = _simpler_equivalent(fits, selected, ok, floor_w)
+    if not simple:
         return selected
-    best = min(ties, key=lambda k: (_n_par(fits[k]), -fits[k].evidence.gain))
-    log(f"  {best} fits the held-out data at least as well as {selected} with fewer parameters")
-    return best
+    log(f"  {simple} fits the held-out data at least as well as {selected} with fewer parameters")
+    return simple
 
 
 def contribution_order(f: FitRecord) -> list[str]:
