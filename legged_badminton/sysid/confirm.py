@@ -138,6 +138,10 @@ class Fitter:
                             w.fit_starts)
         return np.mean(np.mean(err, axis=1) / w.norm, axis=1)
 
+    def cost(self, param_sets: list[dict]) -> np.ndarray:
+        """The fitting cost (normalised output error on the fitting windows) of each parameter set."""
+        return self._cost(list(enumerate(param_sets)))
+
     def _resid(self, batch):
         w = self.win
         q = replay_windows(self.data, [p for _, p in batch], w.fit_starts, w.n_fit)  # (B, W, n, J)

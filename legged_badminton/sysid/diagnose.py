@@ -31,7 +31,7 @@ from legged_badminton.sysid.data import (Data, covering_windows, fit_windows, pr
 from legged_badminton.sysid.equation import balanced_split, equation_error, given  # noqa: F401
 from legged_badminton.sysid.evidence import evidence  # noqa: F401
 from legged_badminton.sysid.recording import Recording
-from legged_badminton.sysid.screen import Screen, screen
+from legged_badminton.sysid.screen import POOL, Screen, screen
 from legged_badminton.sysid.select import (confounds, contribution_order, fit_pairs, fit_partners,  # noqa: F401
                                            plan_pairs, prefer_rival, select_pair, select_single)
 from legged_badminton.sysid.sim import Nominal, RobotSpec
@@ -39,7 +39,6 @@ from legged_badminton.sysid.evidence import left_over
 from legged_badminton.sysid.verdict import WITHIN, Verdict, decide, resting_on_one_unit
 
 TOP_K = 3
-POOL = 6  # screened effects whose seeds are checked in the replay before the top k are fitted
 CV_BELOW_EXPERIMENTS = 3  # singles informative in fewer held-out experiments also get segment cross-validation
 SCREEN_MODE = "cv"  # "cv": cross-validated output-error visibility; "split": the former torque-share screen
 

@@ -127,8 +127,9 @@ def oe_score(err_h: np.ndarray, err_0: np.ndarray) -> float:
 
 
 def left_over(err: np.ndarray, floor_w: np.ndarray) -> float:
-    """Pooled held-out MSE over the pooled floor, with any one window left out (the smallest)."""
+    """Pooled held-out MSE over the pooled floor, with any one window left out (the smallest); with a single
+    window, that window's ratio (leaving it out would leave nothing, and no error is not a clean fit)."""
     e, f = err.mean(axis=1), floor_w.mean(axis=1)
     if len(e) < 2:
-        return 0.0
+        return float(e.sum() / (f.sum() + 1e-30))
     return float(np.min((e.sum() - e) / (f.sum() - f + 1e-30)))

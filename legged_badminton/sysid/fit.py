@@ -46,8 +46,9 @@ class Hypothesis:
     # per-joint search bounds (effect, param, joint) -> (lower, upper), e.g. a torque limit scaled to the
     # torque that joint actually carries
     joint_bounds: dict[tuple[str, str, int], tuple[float, float]] = field(default_factory=dict)
-    # the seed is kept this far (unit coordinates) inside the bounds; 0 lets a fit start exactly at a bound, e.g.
-    # at the nominal's zero friction/damping/armature (the fixed-structure baseline)
+    # a seed is kept this far (unit coordinates) inside the bounds, except where it is the effect's null value,
+    # which is kept exactly: 2 % of friction's range is 0.2 N m, a stiction that stalls a wrist (a seed of zero
+    # on a joint the screen proposed made the whole seed fit 20x worse than the nominal). 0: no margin at all
     seed_margin: float = 0.02
 
     def coords(self) -> list[tuple[str, str, int | None, float, float]]:
@@ -79,15 +80,18 @@ class Hypothesis:
         return out
 
     def encode(self, params: dict[str, dict[str, np.ndarray]]) -> np.ndarray:
-        x = []
+        x, at_null = [], []
         for eff, pname, j, lo, hi in self.coords():
+            null = LIB[eff].null[LIB[eff].params.index(pname)]
             v = params.get(eff, {}).get(pname)
             if v is None:  # not given: the effect's null value (a scalar, also for per-joint parameters)
-                v = LIB[eff].null[LIB[eff].params.index(pname)]
+                v = null
             v = float(v if j is None or np.ndim(v) == 0 else np.asarray(v)[j])
+            at_null.append(v == null)
             v = (hi if v > 0 else lo) if not np.isfinite(v) else v  # +inf (no limit) -> the loosest bound
             x.append(_to_unit(min(max(v, lo), hi), lo, hi, pname))
-        return np.clip(np.array(x), self.seed_margin, 1.0 - self.seed_margin)
+        x = np.clip(np.array(x), 0.0, 1.0)
+        return np.where(at_null, x, np.clip(x, self.seed_margin, 1.0 - self.seed_margin))
 
     def label(self) -> str:
         return "+".join(self.effects)

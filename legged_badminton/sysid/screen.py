@@ -28,6 +28,7 @@ JOINT_POWER = 1e-3  # ... and explained power relative to the drive torque power
 # cross-validated screen: output-error visibility, (explained torque / kp)^2 over the numerical floor
 VISIBLE_MIN = 1.0  # per joint, for the joint to be part of a hypothesis
 CV_FOLDS = 6  # experiments are dealt round-robin into this many folds
+POOL = 6  # top screened effects whose seeds are checked in the replay (and whose linear pairs get a joint seed)
 
 
 @dataclass
@@ -180,6 +181,27 @@ class _CrossValidated:
         second = np.sort(per_seg, axis=0)[-2] if self.n_seg >= 2 else per_seg[0]
         power = np.maximum(np.maximum(np.mean(gain, axis=0), second), 0.0)
         return share, power / (kp**2 + 1e-30) / (floor + 1e-30)
+
+
+def joint_seed(ee: EquationError, rows: np.ndarray, effects: dict[str, list[int]]) -> dict[str, dict] | None:
+    """Seeds for several effects fitted together: per joint, one least squares of the residual on the
+    ``Linear`` columns of every effect acting there (rows ``rows``). Two effects whose columns overlap, such
+    as friction's tanh(v/0.02) and damping's v, are separated here, where each effect's column alone absorbs
+    the other. None unless every effect has a ``Linear`` signature and a joint."""
+    sigs = {e: fx.LIB[e].screen for e in effects}
+    if len(effects) < 2 or not all(isinstance(s, fx.Linear) and effects[e] for e, s in sigs.items()):
+        return None
+    cols = {e: [ee.sm(c) for c in s.columns(ee)] for e, s in sigs.items()}
+    coef = {e: np.zeros((ee.r.shape[1], len(c))) for e, c in cols.items()}
+    for j in sorted({j for js in effects.values() for j in js}):
+        act = [e for e in effects if j in effects[e]]
+        X = np.stack([c[rows, j] for e in act for c in cols[e]], axis=1)
+        c, *_ = np.linalg.lstsq(X, ee.r[rows, j], rcond=None)
+        k = 0
+        for e in act:
+            coef[e][j] = c[k:k + len(cols[e])]
+            k += len(cols[e])
+    return {e: sigs[e].seed(coef[e]) for e in effects}
 
 
 def screen(data: Data, ee: EquationError | None = None, floor: np.ndarray | None = None) -> Screen:

@@ -16,7 +16,7 @@ from legged_badminton.sysid import effects as fx
 from legged_badminton.sysid.confirm import FitRecord, Fitter
 from legged_badminton.sysid.equation import given
 from legged_badminton.sysid.evidence import equivalent, evidence, indistinguishable, left_over, oe_score
-from legged_badminton.sysid.screen import screen
+from legged_badminton.sysid.screen import POOL, joint_seed, screen
 from legged_badminton.sysid.separate import advice
 
 
@@ -78,10 +78,33 @@ def plan_pairs(fx_: Fitter, fits: dict[str, FitRecord], labels: list[str], ref: 
     combos = [(anchor, k) for k in dict.fromkeys(second + rest)]
     if len(rest) == 2:
         combos.append(tuple(rest))
+    combos = combos[:3]
+    joint = [c for c in _joint_combos(fx_, fits, log) if c not in combos and c[::-1] not in combos]
+    combos += joint[:1]
     if not combos:  # neither the second screen nor the fitted runners-up propose a partner
         log(f"no partner for {anchor}: no pair fit")
         return None
-    return PairPlan(anchor, combos[:3], screens)
+    return PairPlan(anchor, combos, screens)
+
+
+def _joint_combos(fx_: Fitter, fits: dict[str, FitRecord], log=print) -> list[tuple[str, str]]:
+    """Pairs of screened effects with linear signatures on shared joints whose joint least-squares seed
+    (``screen.joint_seed``) already fits the fitting windows better than every single fit, best first. Two
+    effects with overlapping columns (friction's tanh(v/0.02) and damping's v) each absorb the other when
+    fitted alone: the one fitted first leaves a residual in which the other no longer shows, and the other's
+    own seed is too large to help, so neither the single fits nor the residual screen propose the pair."""
+    scr = fx_.scr
+    lin = [n for n in scr.candidates(POOL) if isinstance(fx.LIB[n].screen, fx.Linear)]
+    cands = [(a, b) for i, a in enumerate(lin) for b in lin[i + 1:]
+             if set(scr.effects[a].joints) & set(scr.effects[b].joints)]
+    if not cands or not fits:
+        return []
+    hyps = [fx_.hypothesis(list(c)) for c in cands]
+    cost = fx_.cost([h.decode(h.encode(joint_seed(fx_.ee, ~fx_.data.heldout, h.effects))) for h in hyps])
+    best = min(f.cost for f in fits.values())
+    log("joint least-squares seeds of linear pairs (fitting cost; best single fit "
+        f"{best:.3g}): " + ", ".join(f"{'+'.join(c)} {x:.3g}" for c, x in zip(cands, cost)))
+    return [cands[i] for i in np.argsort(cost) if cost[i] < best]
 
 
 def fit_pairs(fx_: Fitter, fits: dict[str, FitRecord], plan: PairPlan, ref: str | None,
@@ -94,6 +117,7 @@ def fit_pairs(fx_: Fitter, fits: dict[str, FitRecord], plan: PairPlan, ref: str 
     pairs = [fx_.hypothesis(list(c), seed_from={e: fits[e].params[e] for e in c if e in fits
                                                 and (e == c[0] or e not in screens)},
                             screens=screens if c[0] == plan.anchor else {}) for c in combos]
+    _joint_seeds(fx_, pairs, log)
     extra = [e for e in dict.fromkeys(e for c in combos for e in c) if e not in fits]
     extra_h = [fx_.hypothesis([e]) if (not fx.LIB[e].per_joint or scr.effects[e].joints)
                else fx_.hypothesis([e], screens=screens) for e in extra]
@@ -130,6 +154,24 @@ def fit_pairs(fx_: Fitter, fits: dict[str, FitRecord], plan: PairPlan, ref: str 
             + ", ".join(f"{k} {o.log_ratio_lcb:.2f}" for k, o in over.items())
             + f" vs log 2: {'pass' if r.pair_passed else 'fail'}")
     return extra, [r.label for r in res]
+
+
+def _joint_seeds(fx_: Fitter, pairs: list, log=print) -> None:
+    """A pair of effects with linear signatures also gets the seed of one least squares of both on the
+    equation error (``screen.joint_seed``); of that and the seed from the single fits (each of which absorbed
+    part of the other effect) the one with the lower error on the fitting windows is kept, in one replay."""
+    alt = {i: js for i, h in enumerate(pairs)
+           if (js := joint_seed(fx_.ee, ~fx_.data.heldout, h.effects)) is not None}
+    if not alt:
+        return
+    sets = [h.decode(h.encode(s)) for i, js in alt.items() for h, s in ((pairs[i], pairs[i].seed), (pairs[i], js))]
+    cost = fx_.cost(sets)
+    for k, (i, js) in enumerate(alt.items()):
+        c_single, c_joint = cost[2 * k], cost[2 * k + 1]
+        if c_joint < c_single:
+            pairs[i].seed = {**pairs[i].seed, **js}
+        log(f"  {pairs[i].label()} seed: from the single fits {c_single:.3g}, joint least squares {c_joint:.3g}"
+            f" -> {'joint' if c_joint < c_single else 'singles'}")
 
 
 def select_pair(fits: dict[str, FitRecord], pair_labels: list[str], late: list[str], selected: str | None,

@@ -38,10 +38,6 @@ class Verdict:
                 "where": self.where}
 
 
-def _ratio(err: np.ndarray, floor_w: np.ndarray) -> float:
-    return float(left_over(err, floor_w)) if len(err) >= 2 else float(err.mean() / (floor_w.mean() + 1e-30))
-
-
 def _where(data, splits: dict, top: int = 3) -> dict:
     """Where the fitted model's error sits, relative to the floor. ``splits``: name -> (starts, n, q_fit,
     err (W, J), floor (W, J))."""
@@ -128,7 +124,7 @@ def decide(data, effects: list[str], rmse: dict, errs: dict, floors: dict, repla
     """``errs``/``floors``: {"nominal"|"fitted": {"heldout"|"train": (W, J)}} and {split: (W, J)};
     ``replays``: {split: (starts, n, q_fitted)} for locating what is left; ``leads``: hypotheses whose
     improvement rests on one held-out unit (``resting_on_one_unit``), named in an unexplained verdict."""
-    over = {m: {s: round(_ratio(errs[m][s], floors[s]), 2) for s in ("heldout", "train")} for m in errs}
+    over = {m: {s: round(left_over(errs[m][s], floors[s]), 2) for s in ("heldout", "train")} for m in errs}
     a, b = rmse["nominal"]["heldout"]["overall"], rmse["fitted"]["heldout"]["overall"]
     fit_ok = max(over["fitted"].values()) <= WITHIN
     if not effects and max(over["nominal"].values()) <= WITHIN:
