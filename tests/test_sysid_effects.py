@@ -166,3 +166,35 @@ def test_seed_check_promotes_helpful_seeds_and_keeps_the_screen_order_otherwise(
 
     order = _Stub().rank_seeds(names, log=lambda m: None)
     assert order == ["armature", "backlash", "encoder_offset", "gain_mismatch", "coulomb_friction"]
+
+
+def test_joint_seed_separates_friction_from_damping_where_single_seeds_absorb_each_other():
+    """Friction's tanh(v/0.02) and damping's v overlap: each single screen seed absorbs the other effect,
+    one least squares of both columns (``screen.joint_seed``) recovers both."""
+    from legged_badminton.sysid.equation import equation_error
+    from legged_badminton.sysid.screen import joint_seed
+
+    fr, dm = np.zeros(6), np.zeros(6)
+    fr[2], dm[2] = 1.5, 2.0
+    spec, rec = _truth_recording({"coulomb_friction": {"friction": fr}, "viscous_damping": {"damping": dm}})
+    data = diagnose.prepare(rec, spec, nominal_model(spec, "ideal"))
+    ee = equation_error(data)
+    single = diagnose.screen(data, ee).effects
+    js = joint_seed(ee, ~data.heldout, {"coulomb_friction": [2], "viscous_damping": [2]})
+    f_joint, d_joint = js["coulomb_friction"]["friction"][2], js["viscous_damping"]["damping"][2]
+    assert abs(f_joint - 1.5) < 0.25 * 1.5 and abs(d_joint - 2.0) < 0.25 * 2.0, (f_joint, d_joint)
+    assert abs(single["viscous_damping"].seed["damping"][2] - 2.0) > 2 * abs(d_joint - 2.0)
+    assert joint_seed(ee, ~data.heldout, {"coulomb_friction": [2], "backlash": [2]}) is None  # not linear
+
+
+def test_fit_cost_weighs_each_joint_in_units_of_its_floor():
+    """A fit that leaves 48x the floor on a shoulder the nominal misses 1000-fold must cost more than one at
+    the floor everywhere, even if it gains 50 % on a wrist already at the floor (normalised by the nominal's
+    own per-joint error, it cost less: 0.27 against 0.5)."""
+    from legged_badminton.sysid.confirm import cost_norm
+
+    nominal, floor = np.array([1000.0, 1.0]), np.array([1.0, 1.0])
+    norm = cost_norm(nominal, floor)
+    cost = lambda err: float(np.mean(np.asarray(err) / norm))  # noqa: E731  (Fitter._cost per window)
+    assert np.isclose(cost(nominal), 1.0)
+    assert cost([1.0, 1.0]) < cost([48.0, 0.5])

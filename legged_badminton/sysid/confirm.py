@@ -62,7 +62,7 @@ class Windows:
     q_nominal: np.ndarray  # (W, n_ev, J) nominal held-out replay
     floor_w: np.ndarray  # (W, J) numerical floor per held-out window and joint
     base_err: dict  # split -> (W, J) nominal window errors
-    norm: np.ndarray  # (J,) per-joint normaliser of the fit cost
+    norm: np.ndarray  # (J,) per-joint normaliser of the fit cost (``cost_norm``)
     floor_train: np.ndarray | None = None  # (W_train, J) the floor on the training evaluation windows
     q_nominal_train: np.ndarray | None = None
 
@@ -91,7 +91,6 @@ def make_windows(data: Data, residual: np.ndarray, log=print) -> Windows:
     n_ev = int(round(ev_len / data.dt))
     log(f"nominal replay: {len(ev['train'])} train / {len(ev['heldout'])} held-out windows of {ev_len:g} s")
     fit_err0 = window_errors(data, replay_windows(data, [{}], fit_starts, n_fit), fit_starts)[0]
-    norm = np.mean(fit_err0, axis=0) + 1e-12
     # numerical floor: the nominal's own time-discretisation error. The replay integrator is first order, so
     # err(h) ~ 2 (q_h - q_h/2) (Richardson); a spurious extra term can at most absorb this much of the error.
     # numerical floor on the held-out and the training evaluation windows (one batched replay per substep
@@ -104,8 +103,19 @@ def make_windows(data: Data, residual: np.ndarray, log=print) -> Windows:
     fl = np.mean((2 * (q1 - q2)) ** 2, axis=1)  # (W, J)
     q_h, q_tr, floor_w, floor_tr = q1[:nh], q1[nh:], fl[:nh], fl[nh:]
     log(f"numerical floor of the nominal replay: RMSE {np.sqrt(np.mean(floor_w)):.2e} rad")
+    norm = cost_norm(np.mean(fit_err0, axis=0), np.mean(fl, axis=0))
     base_err = {"heldout": window_errors(data, q_h[None], st)[0], "train": window_errors(data, q_tr[None], st_tr)[0]}
     return Windows(fit_starts, n_fit, ev, n_ev, q_h, floor_w, base_err, norm, floor_tr, q_tr)
+
+
+def cost_norm(nominal_err: np.ndarray, floor: np.ndarray) -> np.ndarray:
+    """(J,) per-joint normaliser of the fitting cost: each joint's error in units of its numerical floor (what
+    the replay can resolve there), scaled so that the nominal costs 1. Normalising by the nominal's own error
+    on each joint instead made a joint that the nominal already tracks at the floor weigh as much as one it
+    misses 1000-fold: a friction + damping fit then traded 48x the floor on the shoulder for a 10 % gain on a
+    wrist, and preferred that to the true parameters (1x the floor everywhere)."""
+    f = np.maximum(floor, 1e-3 * np.mean(floor)) + 1e-30
+    return f * np.mean(nominal_err / f) + 1e-30
 
 
 class Fitter:
@@ -311,7 +321,8 @@ class Fitter:
         starts = [fst[sg][0] for _, sg in folds]
         real = [measured(data, st_, n_fit) for st_ in starts]
         q0 = replay_sets(data, [({}, st_) for st_ in starts], n_fit)
-        norms = [np.mean(np.mean((q - r) ** 2, axis=1), axis=0) + 1e-12 for q, r in zip(q0, real)]
+        norms = [cost_norm(np.mean(np.mean((q - r) ** 2, axis=1), axis=0), self.win.floor_joint)
+                 for q, r in zip(q0, real)]
         W = max(len(st_) for st_ in starts)
         J = data.n_joints
 

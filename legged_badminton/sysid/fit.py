@@ -104,7 +104,7 @@ def fit_lockstep(hyps: list[Hypothesis], cost_fn, generations: int = 15, popsize
     ess = []
     for h in hyps:
         x0 = h.encode(h.seed)
-        opts = {"bounds": [0.0, 1.0], "seed": seed, "verbose": -9, "tolfun": 1e-4}
+        opts = {"bounds": [0.0, 1.0], "seed": seed, "verbose": -9, "tolfun": 1e-6}
         if popsize:
             opts["popsize"] = popsize
         ess.append(cma.CMAEvolutionStrategy(x0, sigma0, opts))

@@ -50,6 +50,7 @@ class PairPlan:
     anchor: str
     combos: list[tuple[str, str]]
     screens: dict  # effect -> the screen of what the anchor leaves, for effects it proposed
+    joint: list = None  # combos proposed by ``_joint_combos``: joints from the first screen, joint seed
 
 
 def plan_pairs(fx_: Fitter, fits: dict[str, FitRecord], labels: list[str], ref: str | None, log=print) -> PairPlan | None:
@@ -57,7 +58,9 @@ def plan_pairs(fx_: Fitter, fits: dict[str, FitRecord], labels: list[str], ref: 
     MSE above 2 floors with any one window left out (a complete model leaves about 1x). Anchor: the selected
     single, else the single with the largest held-out gain; its partners: the top two of a screen of the
     residual it leaves (forward selection) and the fitted runners-up (two effects that each explain part of
-    the error can lose, one by one, to a flexible single that mimics both), plus the runners-up together."""
+    the error can lose, one by one, to a flexible single that mimics both), plus the runners-up together; and
+    the best linear pair of the first screen whose joint least-squares seed beats every single fit
+    (``_joint_combos``)."""
     w = fx_.win
     order = sorted(labels, key=lambda k: -fits[k].evidence.gain)
     left = left_over(fits[ref].err_heldout if ref else w.base_err["heldout"], w.floor_w)
@@ -79,12 +82,14 @@ def plan_pairs(fx_: Fitter, fits: dict[str, FitRecord], labels: list[str], ref: 
     if len(rest) == 2:
         combos.append(tuple(rest))
     combos = combos[:3]
-    joint = [c for c in _joint_combos(fx_, fits, log) if c not in combos and c[::-1] not in combos]
-    combos += joint[:1]
+    joint = _joint_combos(fx_, fits, log)[:1]
+    # a linear pair proposed from the first screen replaces the same pair from the residual screen, where
+    # the partner shows only as far as the anchor's fit did not absorb it
+    combos = [c for c in combos if c not in joint and c[::-1] not in joint] + joint
     if not combos:  # neither the second screen nor the fitted runners-up propose a partner
         log(f"no partner for {anchor}: no pair fit")
         return None
-    return PairPlan(anchor, combos, screens)
+    return PairPlan(anchor, combos, screens, joint)
 
 
 def _joint_combos(fx_: Fitter, fits: dict[str, FitRecord], log=print) -> list[tuple[str, str]]:
@@ -114,9 +119,10 @@ def fit_pairs(fx_: Fitter, fits: dict[str, FitRecord], plan: PairPlan, ref: str 
     ruled out). Adds the records to ``fits``; returns the late singles' and the pairs' labels."""
     w, scr = fx_.win, fx_.scr
     combos, screens = plan.combos, plan.screens
+    first = plan.joint or []
     pairs = [fx_.hypothesis(list(c), seed_from={e: fits[e].params[e] for e in c if e in fits
-                                                and (e == c[0] or e not in screens)},
-                            screens=screens if c[0] == plan.anchor else {}) for c in combos]
+                                                and (e == c[0] or e not in screens or c in first)},
+                            screens=screens if c[0] == plan.anchor and c not in first else {}) for c in combos]
     _joint_seeds(fx_, pairs, log)
     extra = [e for e in dict.fromkeys(e for c in combos for e in c) if e not in fits]
     extra_h = [fx_.hypothesis([e]) if (not fx.LIB[e].per_joint or scr.effects[e].joints)
