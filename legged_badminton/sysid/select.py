@@ -8,7 +8,7 @@ Confounds are reported with the experiment that would separate them."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -50,7 +50,7 @@ class PairPlan:
     anchor: str
     combos: list[tuple[str, str]]
     screens: dict  # effect -> the screen of what the anchor leaves, for effects it proposed
-    joint: list = None  # combos proposed by ``_joint_combos``: joints from the first screen, joint seed
+    joint: list = field(default_factory=list)  # combos proposed by ``_joint_combos``: joints from the first screen, joint seed
 
 
 def plan_pairs(fx_: Fitter, fits: dict[str, FitRecord], labels: list[str], ref: str | None, log=print) -> PairPlan | None:
@@ -119,7 +119,7 @@ def fit_pairs(fx_: Fitter, fits: dict[str, FitRecord], plan: PairPlan, ref: str 
     ruled out). Adds the records to ``fits``; returns the late singles' and the pairs' labels."""
     w, scr = fx_.win, fx_.scr
     combos, screens = plan.combos, plan.screens
-    first = plan.joint or []
+    first = plan.joint
     pairs = [fx_.hypothesis(list(c), seed_from={e: fits[e].params[e] for e in c if e in fits
                                                 and (e == c[0] or e not in screens or c in first)},
                             screens=screens if c[0] == plan.anchor and c not in first else {}) for c in combos]
