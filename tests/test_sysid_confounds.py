@@ -104,3 +104,14 @@ def test_a_partner_that_fits_far_better_replaces_the_simpler_selected_one():
     fits["gain_mismatch"] = _rec({"gain_mismatch": [2]}, damp * rng.uniform(0.9, 1.1, (W, 6)), base, floor,
                                  replaces=("viscous_damping", "gain_mismatch"))
     assert prefer_rival(fits, "viscous_damping", ["gain_mismatch"], floor, log=lambda m: None) == "viscous_damping"
+
+
+def test_left_over_with_one_window_is_that_windows_ratio():
+    """The error left over the floor: leave-one-out minimum with several windows, the window's own ratio with
+    one (it read 0 there, so a 6 s recording skipped the pair stage while the verdict said 455x the floor)."""
+    from legged_badminton.sysid.evidence import left_over
+
+    floor = np.ones((1, 2))
+    assert np.isclose(left_over(np.array([[400.0, 500.0]]), floor), 450.0)
+    err = np.array([[1.0, 1.0], [1.0, 1.0], [100.0, 100.0]])
+    assert np.isclose(left_over(err, np.ones((3, 2))), 1.0)  # the window at 100x is the one left out
