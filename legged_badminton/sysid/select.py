@@ -170,7 +170,10 @@ def _joint_seeds(fx_: Fitter, pairs: list, log=print) -> None:
            if (js := joint_seed(fx_.ee, ~fx_.data.heldout, h.effects)) is not None}
     if not alt:
         return
-    sets = [h.decode(h.encode(s)) for i, js in alt.items() for h, s in ((pairs[i], pairs[i].seed), (pairs[i], js))]
+    sets = []
+    for i, js in alt.items():  # per pair: the single fits' seed, then the joint seed
+        h = pairs[i]
+        sets += [h.decode(h.encode(h.seed)), h.decode(h.encode(js))]
     cost = fx_.cost(sets)
     for k, (i, js) in enumerate(alt.items()):
         c_single, c_joint = cost[2 * k], cost[2 * k + 1]
