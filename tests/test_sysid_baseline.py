@@ -34,7 +34,7 @@ def test_fixed_structure_fit_starts_at_the_nominal(tmp_path):
     h.seed = {"coulomb_friction": {"friction": np.array([0.0, 12.0, 0, 0, 0, 0])}}  # above the 10 N·m bound
     assert h.encode(h.seed).tolist() == [0.0, 0.98]  # other seeds are kept inside the bounds ...
     h.seed_margin = 0.0
-    assert h.encode(h.seed).tolist() == [0.0, 1.0]  # ... unless the margin is 0 (as the baseline sets it)
+    assert h.encode(h.seed).tolist() == [0.0, 1.0]  # ... unless the margin is set to 0
     spec = robot_spec("dynaarm")
     rec, _ = conceal.make_case(spec, [], seed=3, duration=6.0)
     np.savez(tmp_path / "c.npz", **rec)

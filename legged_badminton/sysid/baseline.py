@@ -175,9 +175,9 @@ def fixed_structure_fit(rec: recording.Recording, spec: RobotSpec, nominal, gene
     for e in effs:
         h.effects[e] = list(range(J))
     # start at the nominal (no friction, damping or armature added), as PACE starts from the nominal model; a
-    # start 2 % inside the bounds on every joint is far worse than the nominal and the fit does not come back
+    # seed at the null value is kept exactly (a start 2 % inside the bounds on every joint is far worse than the
+    # nominal and the fit does not come back)
     h.seed = {e: {fx.LIB[e].params[0]: np.zeros(J)} for e in effs}
-    h.seed_margin = 0.0
     rec_fit = fitter.fit([h], sigma0=sigma0)[0]
     fitter.score([rec_fit])
     names = spec.joint_names

@@ -175,7 +175,7 @@ class Fitter:
             return list(names)
         hyps = [self.hypothesis([n], screens=screens) for n in names]
         sets = [{**(base or {}), **h.decode(h.encode(h.seed))} for h in hyps] + [dict(base or {})]
-        cost = self._cost(list(enumerate(sets)))
+        cost = self.cost(sets)
         gain = cost[-1] - cost[:-1]
         log("seed check (output-error gain on the fitting windows): "
             + ", ".join(f"{n} {g:.3g}" for n, g in zip(names, gain)))
