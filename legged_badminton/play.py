@@ -17,8 +17,8 @@ from pathlib import Path
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from legged_badminton import RESOURCES_DIR
 from legged_badminton.rl.loading import build_env, build_runner, choose_checkpoint
+from legged_badminton.utils import checkpoint
 from legged_badminton.utils.atomic import atomic_path, check_output_dir, check_output_file
 from legged_badminton.utils.cli import add_flag, build_cfgs, cli_notes, int_in, make_parser, run_cli
 from legged_badminton.utils.progress import configure_warp_output, note, step_bar
@@ -42,7 +42,7 @@ def main(argv=None):
     env_cfg = play_env_cfg_from_args(env_cfg, args)
     ckpt_path, ckpt = choose_checkpoint(args.logs_root, spec.name, train_cfg, lambda m: note(f"[play] {m}"))
     out_dir = ckpt_path.parent
-    if out_dir.resolve().is_relative_to(RESOURCES_DIR.resolve()):  # the committed policy: outputs under logs/
+    if checkpoint.is_committed_policy(out_dir):  # the committed policy: its outputs go under logs/
         out_dir = Path(args.logs_root) / train_cfg.experiment_name / "committed_policy"
     export_dir = out_dir / "exported"
     # every output location is checked before the env is built

@@ -91,6 +91,37 @@ def test_play_exports_and_records(trained):
     assert "/model/shapes/" in dump and "env_0/swing/true/interception" in dump and "env_0/swing/racket" in dump
 
 
+def test_a_fresh_clone_plays_evaluates_and_resumes_the_committed_policy(trained, tmp_path, monkeypatch):
+    """With no run under logs/, play, evaluate and train --resume use the policy committed under
+    resources/policies/<task>/; their outputs go under logs/, and the committed folder is left as it was."""
+    from legged_badminton.evaluate import main as evaluate_main
+    from legged_badminton.play import main as play_main
+    from legged_badminton.train import main as train_main
+    from legged_badminton.utils import checkpoint
+
+    _, run = trained
+    policies = tmp_path / "policies"
+    shipped = policies / "anymal_reach"
+    shipped.mkdir(parents=True)
+    shutil.copy(run / "model_1.pt", shipped / "model_1.pt")
+    (shipped / "README.md").write_text("committed for the test\n")
+    monkeypatch.setattr(checkpoint, "committed_policies_root", lambda: policies)
+    before = sorted(p.name for p in shipped.iterdir())
+    logs = tmp_path / "fresh_logs"  # a fresh clone: nothing trained
+    common = ["--task", "anymal_reach", "--device", "cpu", "--num_envs", "2", "--logs_root", str(logs)]
+
+    out = play_main(common + ["--steps", "3", "--viewer", "null"])
+    assert out["checkpoint"] == shipped / "model_1.pt"
+    assert out["export_dir"] == logs / "anymal_reach" / "committed_policy" / "exported"
+    assert (out["export_dir"] / "policy.onnx").is_file()
+    metrics = evaluate_main(common + ["--steps", "3"])
+    assert metrics["checkpoint"] == str(shipped / "model_1.pt") and metrics["steps"] == 3
+    resumed = train_main(common + ["--max_iterations", "1", "--resume"])
+    assert resumed.log_dir.parent == logs / "anymal_reach"
+    assert torch.load(resumed.log_dir / "model_2.pt", weights_only=True)["iter"] == 2
+    assert sorted(p.name for p in shipped.iterdir()) == before
+
+
 def yaml_load(path):
     import yaml
 

@@ -97,7 +97,7 @@ def resolve_run(name: str, task: str, run: str, logs_root: str, checkpoint: int 
             raise ConfigError(f"--checkpoint: {ckpt} not found")
         return ckpt, path
     experiment = get_task(task).train_cfg().experiment_name
-    ckpt = find_checkpoint(logs_root, experiment, run, -1 if checkpoint is None else checkpoint)
+    ckpt = find_checkpoint(logs_root, experiment, run, -1 if checkpoint is None else checkpoint, task=task)
     return ckpt, ckpt.parent
 
 

@@ -62,11 +62,21 @@ def newest_run(experiment_dir: Path) -> Path | None:
     return max(runs, key=lambda d: (_newest_checkpoint_time(d), d.name))
 
 
-def committed_policy_dir(task: str) -> Path:
-    """Where the repository ships a trained policy of ``task`` (``resources/policies/<task>/``, README beside it)."""
+def committed_policies_root() -> Path:
+    """Where the repository ships trained policies: ``resources/policies/``, one folder per task."""
     from legged_badminton import RESOURCES_DIR
 
-    return RESOURCES_DIR / "policies" / task
+    return RESOURCES_DIR / "policies"
+
+
+def committed_policy_dir(task: str) -> Path:
+    """Where the repository ships a trained policy of ``task`` (``resources/policies/<task>/``, README beside it)."""
+    return committed_policies_root() / task
+
+
+def is_committed_policy(path: Path) -> bool:
+    """Whether ``path`` lies in the committed policies (outputs made from them must go under logs/ instead)."""
+    return Path(path).resolve().is_relative_to(committed_policies_root().resolve())
 
 
 def resolve_run(logs_root: str | Path, experiment: str, load_run: str | None, task: str,
