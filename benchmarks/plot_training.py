@@ -1,9 +1,13 @@
-"""Plot training curves from a run's TensorBoard events (reward, reach error at swing time, success rate).
+"""Plot training curves from a run's TensorBoard events: reward, swing error and success (Level I from the true
+target, Level II with the perception error), falls, and for constrained runs the arm-current violations, kappa and
+the action std.
 
-    python benchmarks/plot_training.py EVENTS_OR_RUN_DIR [MORE ...] --out docs/anymal_reach_training.png [--json OUT.json]
+    python benchmarks/plot_training.py EVENTS_OR_RUN_DIR [MORE ...] --out docs/anymal_badminton_training.png \
+        [--x iteration|minutes] [--json OUT.json]
 
 Several sources (a run and the runs resumed from it) are joined into one curve by iteration; where two overlap, the
-later source wins.
+later source wins. ``--x minutes`` plots against wall-clock minutes of training (the events' own times, with the
+gaps between resumed runs removed). Panels whose tag the run did not log are left out.
 """
 
 from __future__ import annotations
@@ -22,40 +26,73 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # runnable from a 
 
 from legged_badminton.utils.cli import Parser, add_flag  # noqa: E402
 
-PANELS = [("Train/mean_reward", "mean episode reward"), ("Task/reach_error", "reach error at swing time [m]"),
-          ("Task/success_rate", "success rate (error < 0.1 m)"), ("Episode_Termination/terminated", "fall rate")]
+PANELS = [("Train/mean_reward", "mean episode reward"),
+          ("Swing/position_error", "sweet-spot error at T [m]"),
+          ("Swing/success_rate", "success, Level I (< 0.1 m)"),
+          ("Swing/success_rate_perceived", "success, Level II (+ perception error)"),
+          ("Episode_Termination/terminated", "falls (share of ended episodes)"),
+          ("Constraint/arm_current/violation_rate", "arm current > 8 A (share of steps)"),
+          ("Loss/arm_current/kappa", "kappa (arm current)"),
+          ("Policy/mean_std", "action std")]
+
+
+def read_events(sources: list[str]) -> tuple[dict[str, dict[int, float]], dict[int, float]]:
+    """({tag: {iteration: value}}, {iteration: wall-clock seconds of training}) joined over ``sources``."""
+    series: dict[str, dict[int, float]] = {}
+    clock: dict[int, float] = {}
+    offset = 0.0
+    for src in sources:
+        path = Path(src)
+        if path.is_dir():
+            found = sorted(path.glob("events.out.tfevents.*"))
+            if not found:
+                raise SystemExit(f"plot_training: no events.out.tfevents.* in {path}")
+            path = found[-1]
+        acc = EventAccumulator(str(path), size_guidance={"scalars": 0})
+        acc.Reload()
+        times: dict[int, float] = {}
+        for tag in acc.Tags()["scalars"]:
+            events = acc.Scalars(tag)
+            series.setdefault(tag, {}).update({e.step: e.value for e in events})
+            for e in events:
+                times.setdefault(e.step, e.wall_time)
+        if times:
+            start = min(times.values())
+            clock.update({k: offset + t - start for k, t in times.items()})
+            offset = max(clock.values())
+    return series, clock
 
 
 def main():
     p = Parser()
     p.add_argument("events", nargs="+")
     add_flag(p, "--out", required=True)
+    add_flag(p, "--x", choices=("iteration", "minutes"), default="iteration")
     add_flag(p, "--json")
     a = p.parse_args()
-    series: dict[str, dict[int, float]] = {}
-    for src in a.events:
-        path = Path(src)
-        if path.is_dir():
-            path = sorted(path.glob("events.out.tfevents.*"))[-1]
-        acc = EventAccumulator(str(path), size_guidance={"scalars": 0})
-        acc.Reload()
-        for tag in acc.Tags()["scalars"]:
-            series.setdefault(tag, {}).update({e.step: e.value for e in acc.Scalars(tag)})
-    fig, axes = plt.subplots(1, len(PANELS), figsize=(4.2 * len(PANELS), 3.2))
+    series, clock = read_events(a.events)
+    panels = [(t, label) for t, label in PANELS if t in series]
+    if not panels:
+        raise SystemExit(f"plot_training: none of {[t for t, _ in PANELS]} was logged in {a.events}")
+    cols = min(4, len(panels))
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
     summary = {}
-    for ax, (tag, label) in zip(axes, PANELS):
-        if tag not in series:
-            ax.set_title(f"{label}\n(not logged)")
-            continue
+    for ax, (tag, label) in zip(axes.flat, panels):
         steps = sorted(series[tag])
         vals = [series[tag][k] for k in steps]
-        ax.plot(steps, vals, lw=1)
-        ax.set_xlabel("iteration")
+        xs = steps if a.x == "iteration" else [clock.get(k, float("nan")) / 60.0 for k in steps]
+        ax.plot(xs, vals, lw=1)
+        ax.set_xlabel("iteration" if a.x == "iteration" else "training wall-clock [min]")
         ax.set_title(label, fontsize=9)
         ax.grid(alpha=0.3)
         summary[tag] = {"last_step": steps[-1], "last": vals[-1], "last20_mean": sum(vals[-20:]) / len(vals[-20:])}
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
     fig.tight_layout()
     fig.savefig(a.out, dpi=110)
+    if clock:
+        summary["wall_clock_min"] = max(clock.values()) / 60.0
     print(json.dumps(summary, indent=2))
     if a.json:
         Path(a.json).write_text(json.dumps(summary, indent=2))
