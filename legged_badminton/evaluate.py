@@ -3,7 +3,7 @@
 ``evaluate_policy(env, policy, num_steps)`` rolls the deterministic policy and collects the per-swing reach errors
 that the swing command records (``env.command('swing').swing_results()``); the success criterion is its ``success_radius``
 (0.1 m) at the commanded time.
-CLI: ``python -m legged_badminton.evaluate --task anymal_reach [--load_run R] [--num_envs N] [--steps S] [--out F]``
+CLI: ``python -m legged_badminton.evaluate --task anymal_reach [--load_run R | --untrained] [--num_envs N] [--steps S] [--out F]``
 (or ``lb-evaluate``), in the play config (``envs/play_config.py``: observation noise, domain randomization and pushes off;
 ``--noise``, ``--domain_rand``, ``--pushes`` keep them; the perception's own noise model always stays): stdout carries the metrics as JSON and nothing else (progress and model printouts go to
 stderr); undefined metrics (no swing) are ``null``; ``--out`` is checked before the evaluation and written
@@ -107,6 +107,7 @@ def main(argv=None):
 
         return suite_main(argv)
     from legged_badminton.envs.play_config import add_play_cfg_args, play_env_cfg_from_args
+    from legged_badminton.errors import ConfigError
     from legged_badminton.rl.loading import build_env, build_runner, choose_checkpoint
     from legged_badminton.utils.atomic import atomic_write_text, check_output_file
     from legged_badminton.utils.cli import add_flag, build_cfgs, cli_notes, int_in, make_parser
@@ -119,8 +120,13 @@ def main(argv=None):
     add_flag(p, "--ground_truth_command", action="store_true",
              help="the policy is told the true interception from the launch on (the paper's Level I) instead of "
                   "what its perception estimates")
+    add_flag(p, "--untrained", action="store_true",
+             help="evaluate freshly initialised networks (seeded by --seed) instead of a checkpoint: the baseline "
+                  "a trained policy is compared with")
     add_play_cfg_args(p)
     args = p.parse_args(argv)
+    if args.untrained and (args.load_run is not None or args.checkpoint is not None):
+        raise ConfigError("--untrained evaluates no checkpoint; drop --load_run / --checkpoint")
     configure_warp_output(args.verbose)
     for line in cli_notes(args):
         note(f"[evaluate] {line}")
@@ -128,19 +134,24 @@ def main(argv=None):
     # stdout is the JSON result only: rsl-rl's model printouts and anything else go to stderr meanwhile
     with contextlib.redirect_stdout(sys.stderr):
         spec, env_cfg, train_cfg, device = build_cfgs(args)
-        ckpt_path, ckpt = choose_checkpoint(args.logs_root, spec.name, train_cfg, lambda m: note(f"[evaluate] {m}"))
-        note(f"[evaluate] checkpoint {ckpt_path} (iteration {ckpt['iter']})")
+        ckpt_path, ckpt = None, None
+        if not args.untrained:
+            ckpt_path, ckpt = choose_checkpoint(args.logs_root, spec.name, train_cfg,
+                                                lambda m: note(f"[evaluate] {m}"))
+            note(f"[evaluate] checkpoint {ckpt_path} (iteration {ckpt['iter']})")
         # the play config (legged_gym's): observation noise, domain randomization and pushes off unless asked
         env_cfg = play_env_cfg_from_args(env_cfg, args)
         if args.ground_truth_command:
             set_ground_truth_command(env_cfg)
         env = build_env(spec, env_cfg, device, "[evaluate]")
+        torch.manual_seed(env_cfg.seed)  # an untrained policy's networks are the same for the same --seed
         runner = build_runner(env, spec.name, train_cfg, device)
-        runner.load_checkpoint(ckpt_path, ckpt)
+        if ckpt_path is not None:
+            runner.load_checkpoint(ckpt_path, ckpt)
         with step_bar(args.steps, "[evaluate]") as bar:
             metrics = evaluate_policy(env, runner.get_inference_policy(device), args.steps,
                                       on_step=lambda i, e: bar.update(1))
-    metrics["checkpoint"] = str(ckpt_path)
+    metrics["checkpoint"] = "untrained" if ckpt_path is None else str(ckpt_path)
     metrics["seed"] = env_cfg.seed
     metrics["command"] = "ground_truth" if args.ground_truth_command else "perceived"
     metrics["training_randomization"] = {"noise": args.noise, "domain_rand": args.domain_rand, "pushes": args.pushes}

@@ -122,6 +122,19 @@ def test_a_fresh_clone_plays_evaluates_and_resumes_the_committed_policy(trained,
     assert sorted(p.name for p in shipped.iterdir()) == before
 
 
+def test_evaluate_untrained_needs_no_run_and_refuses_a_checkpoint(tmp_path, capsys):
+    """The untrained baseline a trained policy is compared with: no run needed, and no checkpoint accepted."""
+    from legged_badminton.evaluate import cli as evaluate_cli
+    from legged_badminton.evaluate import main as evaluate_main
+
+    common = ["--task", "anymal_reach", "--device", "cpu", "--num_envs", "2", "--steps", "3",
+              "--logs_root", str(tmp_path / "empty"), "--untrained", "--seed", "5"]
+    first = evaluate_main(common)
+    assert first["checkpoint"] == "untrained" and first["seed"] == 5 and first["steps"] == 3
+    assert evaluate_cli(common + ["--load_run", "x"]) == 2
+    assert "--untrained evaluates no checkpoint" in capsys.readouterr().err
+
+
 def yaml_load(path):
     import yaml
 
