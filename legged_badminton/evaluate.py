@@ -144,7 +144,8 @@ def main(argv=None):
         if args.ground_truth_command:
             set_ground_truth_command(env_cfg)
         env = build_env(spec, env_cfg, device, "[evaluate]")
-        torch.manual_seed(env_cfg.seed)  # an untrained policy's networks are the same for the same --seed
+        if args.untrained:
+            torch.manual_seed(env_cfg.seed)  # the untrained networks are the same for the same --seed
         runner = build_runner(env, spec.name, train_cfg, device)
         if ckpt_path is not None:
             runner.load_checkpoint(ckpt_path, ckpt)

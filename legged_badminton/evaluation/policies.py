@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -75,7 +74,9 @@ def parse_policies(text: str | None) -> dict[str, list[str] | None]:
 
 
 def _checkpoint_in(run: Path) -> Path:
-    ckpts = {int(m.group(1)): p for p in run.glob("model_*.pt") if (m := re.fullmatch(r"model_(\d+)\.pt", p.name))}
+    from legged_badminton.utils.checkpoint import list_checkpoints
+
+    ckpts = list_checkpoints(run)
     if not ckpts:
         raise ConfigError(f"--policies: no model_<N>.pt in {run}")
     return ckpts[max(ckpts)]
