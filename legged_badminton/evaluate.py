@@ -25,16 +25,27 @@ def evaluate_policy(env, policy, num_steps: int, on_step=None) -> dict:
     """Roll the (deterministic) policy for ``num_steps`` control steps. Per swing (the swing command's records):
     success at Level I (sweet spot within ``success_radius`` of the true target at T) and, where the task perceives,
     Level II (that error plus the perception error at T, the paper's criterion); racket velocity and face errors;
-    falls; and the arm current's constraint (steps above its limit), where the task has one."""
+    falls; and the arm current's constraint (steps above its limit), where the task has one.
+
+    Whether the robot walks to its targets: per swing, the target's horizontal distance from the base where the
+    previous swing (or the reset) left it and at T; the reach error is also reported binned by the first
+    (``reach_by_start_distance``)."""
     rows: dict[str, list] = {}
     terminated, episodes, over, steps_counted = 0, 0, 0, 0
     swing = env.command("swing") if "swing" in env.command_manager else None
     limit = _current_limit(env)
     obs = env.get_observations()
+    start_xy = _base_xy(env)
     for i in range(num_steps):
         obs, _, dones, extras = env.step(policy(obs))
         if swing is not None:
-            for k, v in swing.swing_results().items():
+            xy = _base_xy(env)
+            res = swing.swing_results()
+            ev = swing.swing_event
+            res["start_distance"] = torch.linalg.vector_norm(res["target_pos"][:, :2] - start_xy[ev], dim=-1)
+            res["end_distance"] = torch.linalg.vector_norm(res["target_pos"][:, :2] - xy[ev], dim=-1)
+            start_xy = torch.where((ev | dones)[:, None], xy, start_xy)
+            for k, v in res.items():
                 rows.setdefault(k, []).append(v.cpu())
         if limit is not None:
             over += int((env.arm_current > limit).sum())
@@ -63,12 +74,37 @@ def evaluate_policy(env, policy, num_steps: int, on_step=None) -> dict:
         out["normal_angle_deg_mean"] = _mean(torch.rad2deg(r["normal_angle"]))
         out["commanded_speed_mean"] = _mean(r["target_vel"].norm(dim=-1))
         out["racket_speed_mean"] = _mean(r["ee_vel"].norm(dim=-1))
+        out["target_start_distance_mean"] = _mean(r["start_distance"])
+        out["base_approach_mean"] = _mean(r["start_distance"] - r["end_distance"])
+        out["reach_by_start_distance"] = reach_by_distance(r["start_distance"], e, radius)
     if limit is not None:
         out["arm_current_over_limit_rate"] = over / max(steps_counted, 1)
     out.update({"episodes_ended": episodes, "falls": terminated,
                 "fall_rate": terminated / episodes if episodes else float("nan"),
                 "steps": num_steps, "num_envs": env.num_envs})
     return out
+
+
+DISTANCE_BINS = (0.0, 0.5, 1.0, 1.5, 2.0, math.inf)  # m, the target's horizontal distance from the base
+
+
+def reach_by_distance(distance: torch.Tensor, error: torch.Tensor, radius: float,
+                      edges: tuple[float, ...] = DISTANCE_BINS) -> list[dict]:
+    """Reach error and success by the target's distance from the base, one row per non-empty bin
+    ``[lo, hi)``: near targets need the arm only, far ones locomotion (a policy that has not learned to walk to its
+    targets fails only in the far bins)."""
+    out = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        m = (distance >= lo) & (distance < hi)
+        if m.any():
+            out.append({"from_m": lo, "to_m": None if math.isinf(hi) else hi, "swings": int(m.sum()),
+                        "reach_error_mean": _mean(error[m]), "success_rate": _mean(error[m] < radius)})
+    return out
+
+
+def _base_xy(env) -> torch.Tensor:
+    """(N, 2) the base's horizontal position in the court frame (the frame of ``swing_results``' targets)."""
+    return env.base_pos[:, :2] - env.env_origins[:, :2]
 
 
 def _mean(x: torch.Tensor) -> float:

@@ -1,5 +1,7 @@
 """Env mechanics on the CPU: shapes, determinism, observation groups and noise, rewards, resets, terminations."""
 
+import math
+
 import pytest
 import torch
 
@@ -80,6 +82,25 @@ def test_swing_reward_fires_once_at_commanded_time():
     term = env.reward_terms["ee_pos_tracking"]
     r = term.func(env, **term.params)
     assert torch.all(r == 0)
+
+
+def test_evaluation_reports_the_reach_by_the_targets_distance_from_the_base():
+    from legged_badminton.evaluate import evaluate_policy, reach_by_distance
+
+    rows = reach_by_distance(torch.tensor([0.2, 0.4, 1.2, 3.0]), torch.tensor([0.05, 0.3, 0.08, 2.0]), 0.1)
+    assert [(r["from_m"], r["to_m"], r["swings"]) for r in rows] == [(0.0, 0.5, 2), (1.0, 1.5, 1), (2.0, None, 1)]
+    assert rows[0]["reach_error_mean"] == pytest.approx(0.175) and rows[0]["success_rate"] == 0.5
+    assert rows[1]["success_rate"] == 1.0 and rows[2]["success_rate"] == 0.0
+
+    # box targets 0.3-1.0 m ahead and within 0.6 m sideways of the base; a swing every 5 steps
+    cfg = small_reach_cfg(num_envs=2, standing_ratio=0.0, first_swing_s=(0.05, 0.05), swing_interval_s=(0.05, 0.05))
+    env = get_task("anymal_reach").env_class(cfg, device="cpu")
+    out = evaluate_policy(env, lambda obs: torch.zeros(2, env.num_actions), 12)
+    assert out["swings"] == 4
+    assert sum(r["swings"] for r in out["reach_by_start_distance"]) == 4
+    assert 0.3 - 0.02 <= out["target_start_distance_mean"] <= math.hypot(1.0, 0.6) + 0.02
+    assert abs(out["base_approach_mean"]) < 0.05  # zero actions for 0.05 s: the base barely moves
+    env.close()
 
 
 def test_episode_sums_and_timeouts():
