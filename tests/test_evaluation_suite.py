@@ -65,6 +65,8 @@ def test_fig3_metrics(suite):
         cells = f["fig3a"][level]["cells"]
         assert [(c["x"], c["y"], c["n"]) for c in cells] == [(0.0, 0.0, 1), (0.5, 0.0, 1)]
         assert all(0.0 <= c["rate"] <= 1.0 and c["ci95"][0] <= c["rate"] <= c["ci95"][1] for c in cells)
+        assert all(c["error_mean_m"] is None or c["error_mean_m"] >= 0.0 for c in cells)
+        assert level == "level_II" or all(c["error_mean_m"] is not None for c in cells)  # Level I: always measured
     for run in f["fig3b"]["runs"].values():
         assert [r["distance_m"] for r in run["longitudinal"]] == [0.0, 0.5] and run["lateral"][0]["distance_m"] == 0
     speeds = f["fig3c"]["per_speed"]

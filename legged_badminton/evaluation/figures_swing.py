@@ -45,8 +45,13 @@ def fig3a(gt_run, ekf_run, cells: np.ndarray, radius: float, label: str):
         ok = success(run, level, radius)
         pts = run.trials["point"]
         cell_rows = per_cell(pts, cells, ok, metrics.rate_summary)
+        err = run.trials["position_error"] + (run.trials["perception_error"] if level == "II" else 0.0)
         for row, c in zip(cell_rows, cells):
-            row["falls"] = int(run.trials["fell"][np.all(np.isclose(pts, c, atol=1e-6), axis=1)].sum())
+            sel = np.all(np.isclose(pts, c, atol=1e-6), axis=1)
+            row["falls"] = int(run.trials["fell"][sel].sum())
+            # the criterion's error itself (how far from success a cell is); None where no trial had an estimate
+            e = err[sel][np.isfinite(err[sel])]
+            row["error_mean_m"] = float(e.mean()) if e.size else None
         out[f"level_{level}"] = {
             "command": "ground truth" if level == "I" else "perceived (EKF)",
             "overall": metrics.rate_summary(ok),
