@@ -12,7 +12,7 @@ Per constraint i with per-step cost c_i >= 0, budget b_i (allowed average cost p
 * loss = (PPO surrogate + ``sum_i kappa_i relu(L_Ci)``) / (1 + ``sum_i kappa_i``) (``normalize_policy_loss``, on by
   default; the paper has no denominator) - entropy bonus + value losses (``cost_value_loss_coef`` for the cost critic);
 * kappa per update: ``constant``, ``exponential``, ``linear`` (fixed schedules up to ``kappa_max``) or ``adaptive``
-  (dual ascent on the rollout's mean cost vs the budget, see ``_step_kappa``).
+  (dual ascent on the rollout's mean cost vs the budget; ``kappa_schedule.py``).
 
 Use it with the plain ``rsl_rl.runners.OnPolicyRunner``: select it with
 ``train_cfg["algorithm"]["class_name"] = "legged_badminton.algorithms.n_p3o:NP3O"``. No runner subclass is needed:
@@ -42,10 +42,8 @@ from rsl_rl.utils import compile_model, reduce_gradients_in_buckets, resolve_cla
 
 from legged_badminton.algorithms.constraints import ConstraintManager
 from legged_badminton.algorithms.cost_storage import CostRolloutStorage
+from legged_badminton.algorithms.kappa_schedule import KappaSchedule, check_schedule_args
 from legged_badminton.errors import ConfigError, InputError
-
-KAPPA_SCHEDULES = ("constant", "exponential", "linear", "adaptive")
-
 
 @dataclass
 class _MiniBatchLosses:
@@ -74,25 +72,8 @@ def _check_args(actor, critic, cost_critic, storage, constraint_names, kappa_ini
     for field_name, seq in (("kappa_init", kappa_init), ("kappa_max", kappa_max), ("budgets", budgets)):
         if len(seq) != k:
             raise ConfigError(f"NP3O.{field_name}: expected {k} values (one per constraint), got {len(seq)}")
-    if kappa_schedule not in KAPPA_SCHEDULES:
-        raise ConfigError(f"algorithm.kappa_schedule: expected one of {KAPPA_SCHEDULES}, got {kappa_schedule!r}")
-    if kappa_schedule == "exponential" and not kappa_growth >= 1.0:
-        raise ConfigError(f"algorithm.kappa_growth: expected >= 1.0, got {kappa_growth}")
-    if kappa_schedule == "linear" and not kappa_ramp_iterations >= 1:
-        raise ConfigError(f"algorithm.kappa_ramp_iterations: expected >= 1, got {kappa_ramp_iterations}")
-    if kappa_schedule == "adaptive":
-        if not (isinstance(kappa_lr, (int, float)) and kappa_lr > 0):
-            raise ConfigError(f"algorithm.kappa_lr: expected a number > 0, got {kappa_lr!r}")
-        if min(budgets) <= 0.0:
-            raise ConfigError(
-                f"algorithm.kappa_schedule 'adaptive' adapts kappa to the cost relative to the budget and needs "
-                f"every budget > 0, got {list(budgets)} (with budget 0 use 'exponential' or 'constant')"
-            )
-        if not (isinstance(kappa_min, (int, float)) and 0.0 <= kappa_min <= min(kappa_init)):
-            raise ConfigError(
-                f"algorithm.kappa_min: expected 0 <= kappa_min <= every kappa_init ({list(kappa_init)}), "
-                f"got {kappa_min!r}"
-            )
+    check_schedule_args(kappa_schedule, kappa_growth, kappa_ramp_iterations, kappa_lr, kappa_min, kappa_init,
+                        budgets)
     if ppo_kwargs.get("rnd_cfg") or ppo_kwargs.get("symmetry_cfg"):
         raise ConfigError("NP3O: rnd_cfg and symmetry_cfg are not supported (costs are not augmented)")
     if actor.is_recurrent or critic.is_recurrent or cost_critic.is_recurrent:
@@ -141,15 +122,12 @@ class NP3O(PPO):
 
         self.constraint_names = list(constraint_names)
         self.num_constraints = k
-        self.kappa_init = torch.tensor(list(kappa_init), dtype=torch.float, device=self.device)
-        self.kappa_max = torch.tensor(list(kappa_max), dtype=torch.float, device=self.device)
-        self.budgets = torch.tensor(list(budgets), dtype=torch.float, device=self.device)
-        self.kappa = self.kappa_init.clone()
-        self.kappa_schedule = kappa_schedule
-        self.kappa_growth = float(kappa_growth)
-        self.kappa_ramp_iterations = int(kappa_ramp_iterations)
-        self.kappa_lr = float(kappa_lr)
-        self.kappa_min = float(kappa_min)
+        as_tensor = dict(dtype=torch.float, device=self.device)
+        self.budgets = torch.tensor(list(budgets), **as_tensor)
+        self.schedule = KappaSchedule(
+            kappa_schedule, torch.tensor(list(kappa_init), **as_tensor), torch.tensor(list(kappa_max), **as_tensor),
+            self.budgets, float(kappa_growth), int(kappa_ramp_iterations), float(kappa_lr), float(kappa_min))
+        self.kappa = self.schedule.init.clone()
         self.rollout_mean_cost = torch.zeros(k, device=self.device)
         """Mean raw cost per step of the last rollout (all ranks), the signal of the adaptive kappa schedule."""
         self.cost_value_loss_coef = cost_value_loss_coef
@@ -438,23 +416,8 @@ class NP3O(PPO):
         return out
 
     def _step_kappa(self) -> None:
-        """Advance the kappa schedule by one update."""
-        if self.kappa_schedule == "exponential":
-            self.kappa = torch.minimum(self.kappa * self.kappa_growth, self.kappa_max)
-        elif self.kappa_schedule == "linear":
-            frac = min(1.0, (self.num_updates + 1) / self.kappa_ramp_iterations)
-            self.kappa = self.kappa_init + (self.kappa_max - self.kappa_init) * frac
-        elif self.kappa_schedule == "adaptive":
-            # Dual (Lagrange-multiplier) ascent on the constraint, measured on the rollout: kappa_i grows while the
-            # mean cost per step is over budget_i and shrinks while it is under. The error is the relative excess
-            # (mean_cost - budget) / budget, clipped to [-1, 1]: unit-free, and one rollout far over budget (rare
-            # events, the first random policy) moves kappa by at most kappa_lr, so kappa ramps up from kappa_init
-            # at most as fast as a linear schedule and keeps rising past it until the budget holds.
-            # The penalty itself stays N-P3O's normalized clipped surrogate; kappa stays in [kappa_min, kappa_max].
-            excess = ((self.rollout_mean_cost - self.budgets) / self.budgets).clamp(-1.0, 1.0)
-            self.kappa = torch.clamp(self.kappa + self.kappa_lr * excess, min=self.kappa_min)
-            self.kappa = torch.minimum(self.kappa, self.kappa_max)
-        # "constant": kappa stays at kappa_init
+        """Advance the kappa schedule by one update (``kappa_schedule.py``)."""
+        self.kappa = self.schedule.step(self.kappa, self.num_updates, self.rollout_mean_cost)
 
     # ------------------------------------------------------------------------------------------------------------
     # Modes, persistence, compile, multi-GPU
