@@ -272,6 +272,23 @@ def test_kappa_schedules():
         make_runner(num_envs=4, steps=2, kappa_schedule="cosine")
 
 
+def test_the_kl_adaptive_learning_rate_moves_once_per_mini_batch():
+    """rsl-rl's rule in N-P3O's update: x1.5 per mini-batch while the KL is under half the target, /1.5 while it is
+    over twice the target, within [1e-5, 1e-2]; the kappa schedule must not shadow PPO's learning-rate schedule."""
+    # 2 epochs x 4 mini-batches; the first sees the rollout's own policy (KL exactly 0: no step), 7 steps follow
+    for desired_kl, expected in ((10.0, 1e-2), (1e-12, 1e-3 / 1.5**7)):
+        runner = make_runner(num_envs=16, steps=8, schedule="adaptive", desired_kl=desired_kl,
+                             kappa_schedule="linear")
+        alg = runner.alg
+        assert alg.schedule == "adaptive" and alg.kappa_schedule.kind == "linear"
+        obs = rollout(runner)
+        with torch.inference_mode():
+            alg.compute_returns(obs)
+        alg.update()
+        assert alg.learning_rate == pytest.approx(expected)
+        assert all(g["lr"] == pytest.approx(expected) for g in alg.optimizer.param_groups)
+
+
 def test_adaptive_kappa_follows_the_cost_relative_to_the_budget():
     terms = {
         "a": ConstraintTermCfg(func=point_mass_speed, limit=0.3, kappa_init=0.5, kappa_max=2.0, budget=0.1),

@@ -124,10 +124,10 @@ class NP3O(PPO):
         self.num_constraints = k
         as_tensor = dict(dtype=torch.float, device=self.device)
         self.budgets = torch.tensor(list(budgets), **as_tensor)
-        self.schedule = KappaSchedule(
+        self.kappa_schedule = KappaSchedule(
             kappa_schedule, torch.tensor(list(kappa_init), **as_tensor), torch.tensor(list(kappa_max), **as_tensor),
             self.budgets, float(kappa_growth), int(kappa_ramp_iterations), float(kappa_lr), float(kappa_min))
-        self.kappa = self.schedule.init.clone()
+        self.kappa = self.kappa_schedule.init.clone()
         self.rollout_mean_cost = torch.zeros(k, device=self.device)
         """Mean raw cost per step of the last rollout (all ranks), the signal of the adaptive kappa schedule."""
         self.cost_value_loss_coef = cost_value_loss_coef
@@ -417,7 +417,7 @@ class NP3O(PPO):
 
     def _step_kappa(self) -> None:
         """Advance the kappa schedule by one update (``kappa_schedule.py``)."""
-        self.kappa = self.schedule.step(self.kappa, self.num_updates, self.rollout_mean_cost)
+        self.kappa = self.kappa_schedule.step(self.kappa, self.num_updates, self.rollout_mean_cost)
 
     # ------------------------------------------------------------------------------------------------------------
     # Modes, persistence, compile, multi-GPU
