@@ -1,6 +1,6 @@
 """Plot training curves from a run's TensorBoard events: reward, swing error and success (Level I from the true
-target, Level II with the perception error), falls, and for constrained runs the arm-current violations, kappa and
-the action std.
+target, Level II with the perception error), falls, for constrained runs the arm-current violations and kappa,
+the action std and the KL-adaptive learning rate.
 
     python benchmarks/plot_training.py EVENTS_OR_RUN_DIR [MORE ...] --out docs/anymal_badminton_training.png \
         [--x iteration|minutes] [--json OUT.json]
@@ -33,7 +33,9 @@ PANELS = [("Train/mean_reward", "mean episode reward"),
           ("Episode_Termination/terminated", "falls (share of ended episodes)"),
           ("Constraint/arm_current/violation_rate", "arm current > 8 A (share of steps)"),
           ("Loss/arm_current/kappa", "kappa (arm current)"),
-          ("Policy/mean_std", "action std")]
+          ("Policy/mean_std", "action std"),
+          ("Loss/learning_rate", "learning rate (KL-adaptive)")]
+LOG_Y = {"Loss/learning_rate"}  # spans decades (rsl-rl's floor is 1e-5)
 
 
 def read_events(sources: list[str]) -> tuple[dict[str, dict[int, float]], dict[int, float]]:
@@ -85,6 +87,8 @@ def main():
         ax.plot(xs, vals, lw=1)
         ax.set_xlabel("iteration" if a.x == "iteration" else "training wall-clock [min]")
         ax.set_title(label, fontsize=9)
+        if tag in LOG_Y and min(vals) > 0:
+            ax.set_yscale("log")
         ax.grid(alpha=0.3)
         summary[tag] = {"last_step": steps[-1], "last": vals[-1], "last20_mean": sum(vals[-20:]) / len(vals[-20:])}
     for ax in list(axes.flat)[len(panels):]:
