@@ -45,6 +45,7 @@ from legged_badminton.algorithms.cost_storage import CostRolloutStorage
 from legged_badminton.algorithms.kappa_schedule import KappaSchedule, check_schedule_args
 from legged_badminton.errors import ConfigError, InputError
 
+
 @dataclass
 class _MiniBatchLosses:
     """The loss terms of one mini-batch: ``total`` is minimized, the scalars are logged, ``loss_c`` (K,) too."""
