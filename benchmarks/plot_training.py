@@ -54,6 +54,8 @@ def read_events(sources: list[str]) -> tuple[dict[str, dict[int, float]], dict[i
         acc.Reload()
         times: dict[int, float] = {}
         for tag in acc.Tags()["scalars"]:
+            if tag.endswith("/time"):
+                continue  # rsl-rl's copies indexed by training seconds, not iterations: they would mis-set the clock
             events = acc.Scalars(tag)
             series.setdefault(tag, {}).update({e.step: e.value for e in events})
             for e in events:

@@ -1,6 +1,7 @@
 """benchmarks/plot_training.py on synthetic TensorBoard events: a run and its resumed continuation join by iteration,
 panels follow the logged tags, and a run with none of them is a one-line error."""
 
+import importlib.util
 import json
 import subprocess
 import sys
@@ -31,6 +32,23 @@ def test_resumed_runs_join_and_only_logged_panels_are_drawn(tmp_path):
     assert set(summary) == {"Train/mean_reward", "Swing/success_rate", "wall_clock_min"}
     assert summary["Swing/success_rate"]["last_step"] == 9 and summary["Swing/success_rate"]["last"] == 9.0
     assert summary["wall_clock_min"] >= 0.0 and out.stat().st_size > 0
+
+
+def test_the_wall_clock_follows_iterations_across_resumed_runs(tmp_path):
+    """rsl-rl also logs ``<tag>/time`` indexed by training seconds; those steps collide with iterations and must not
+    set the clock (they made joined curves zigzag)."""
+    spec = importlib.util.spec_from_file_location("plot_training", SCRIPT)
+    plot = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(plot)
+    for name, iterations, t0 in (("a", range(0, 6), 1000.0), ("b", range(6, 10), 9000.0)):
+        w = SummaryWriter(str(tmp_path / name))
+        for i, k in enumerate(iterations):  # one iteration a minute
+            w.add_scalar("Train/mean_reward", float(k), k, walltime=t0 + 60.0 * i)
+            w.add_scalar("Train/mean_reward/time", float(k), 60 * i, walltime=t0 + 60.0 * i)  # step = seconds
+        w.close()
+    series, clock = plot.read_events([str(tmp_path / "a"), str(tmp_path / "b")])
+    assert "Train/mean_reward/time" not in series and sorted(clock) == list(range(10))
+    assert [clock[k] for k in range(10)] == [60.0 * k for k in range(6)] + [300.0 + 60.0 * k for k in range(4)]
 
 
 def test_no_known_tag_is_an_error(tmp_path):
