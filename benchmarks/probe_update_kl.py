@@ -28,13 +28,13 @@ import torch  # noqa: E402
 
 def kl_parts(old: tuple[torch.Tensor, torch.Tensor], new: tuple[torch.Tensor, torch.Tensor]) -> dict[str, torch.Tensor]:
     """Per sample (B,): ``mean`` and ``std`` parts of KL(old || new) of diagonal Gaussians (mean, std) of shape
-    (B, A), summed over the A dimensions, and ``per_dim_mean`` / ``per_dim_std`` (A,) averaged over the batch."""
+    (B, A), summed over the A dimensions, and ``per_dim_mean`` (A,), the mean part averaged over the batch."""
     m1, s1 = (x.detach() for x in old)
     m2, s2 = (x.detach() for x in new)
     mean_part = (m1 - m2) ** 2 / (2.0 * s2**2)
     std_part = torch.log(s2 / s1) + s1**2 / (2.0 * s2**2) - 0.5
     return {"mean": mean_part.sum(-1), "std": std_part.sum(-1),
-            "per_dim_mean": mean_part.mean(0), "per_dim_std": std_part.mean(0)}
+            "per_dim_mean": mean_part.mean(0)}
 
 
 def main(argv=None) -> dict:

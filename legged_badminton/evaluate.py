@@ -30,16 +30,18 @@ def evaluate_policy(env, policy, num_steps: int, on_step=None) -> dict:
     Whether the robot walks to its targets: per swing, the target's horizontal distance from the base where the
     previous swing (or the reset) left it and at T; the reach error is also reported binned by the first
     (``reach_by_start_distance``)."""
+    from legged_badminton.envs.base.mdp import base_pos_court  # the frame of swing_results' targets
+
     rows: dict[str, list] = {}
     terminated, episodes, over, steps_counted = 0, 0, 0, 0
     swing = env.command("swing") if "swing" in env.command_manager else None
     limit = _current_limit(env)
     obs = env.get_observations()
-    start_xy = _base_xy(env)
+    start_xy = base_pos_court(env)
     for i in range(num_steps):
         obs, _, dones, extras = env.step(policy(obs))
         if swing is not None:
-            xy = _base_xy(env)
+            xy = base_pos_court(env)
             res = swing.swing_results()
             ev = swing.swing_event
             res["start_distance"] = torch.linalg.vector_norm(res["target_pos"][:, :2] - start_xy[ev], dim=-1)
@@ -100,11 +102,6 @@ def reach_by_distance(distance: torch.Tensor, error: torch.Tensor, radius: float
             out.append({"from_m": lo, "to_m": None if math.isinf(hi) else hi, "swings": int(m.sum()),
                         "reach_error_mean": _mean(error[m]), "success_rate": _mean(error[m] < radius)})
     return out
-
-
-def _base_xy(env) -> torch.Tensor:
-    """(N, 2) the base's horizontal position in the court frame (the frame of ``swing_results``' targets)."""
-    return env.base_pos[:, :2] - env.env_origins[:, :2]
 
 
 def _mean(x: torch.Tensor) -> float:

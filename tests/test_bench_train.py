@@ -4,25 +4,15 @@ the same code on the robot)."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
+from conftest import load_benchmark
 from pm_task import register_tasks
-
-REPO = Path(__file__).resolve().parents[1]
-
-
-def _bench_module():
-    spec = importlib.util.spec_from_file_location("bench_train", REPO / "benchmarks" / "bench_train.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_bench_train_reports_end_to_end_rate_and_phase_split(tmp_path, capsys):
     register_tasks()
-    bench = _bench_module()
+    bench = load_benchmark("bench_train")
     out = tmp_path / "bench.json"
     result = bench.main(["--task", "pm_np3o", "--device", "cpu", "--num-envs", "8", "--iterations", "1",
                          "--warmup", "0", "--json", str(out)])

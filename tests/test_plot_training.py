@@ -1,13 +1,14 @@
 """benchmarks/plot_training.py on synthetic TensorBoard events: a run and its resumed continuation join by iteration,
 panels follow the logged tags, and a run with none of them is a one-line error."""
 
-import importlib.util
 import json
 import subprocess
 import sys
 from pathlib import Path
 
 from torch.utils.tensorboard import SummaryWriter
+
+from conftest import load_benchmark
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "plot_training.py"
 
@@ -37,9 +38,7 @@ def test_resumed_runs_join_and_only_logged_panels_are_drawn(tmp_path):
 def test_the_wall_clock_follows_iterations_across_resumed_runs(tmp_path):
     """rsl-rl also logs ``<tag>/time`` indexed by training seconds; those steps collide with iterations and must not
     set the clock (they made joined curves zigzag)."""
-    spec = importlib.util.spec_from_file_location("plot_training", SCRIPT)
-    plot = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(plot)
+    plot = load_benchmark("plot_training")
     for name, iterations, t0 in (("a", range(0, 6), 1000.0), ("b", range(6, 10), 9000.0)):
         w = SummaryWriter(str(tmp_path / name))
         for i, k in enumerate(iterations):  # one iteration a minute

@@ -3,27 +3,17 @@ N-P3O task (the robot tasks run the same code)."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 import torch
 
+from conftest import load_benchmark
 from pm_task import register_tasks
-
-REPO = Path(__file__).resolve().parents[1]
-
-
-def _probe_module():
-    spec = importlib.util.spec_from_file_location("probe_update_kl", REPO / "benchmarks" / "probe_update_kl.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_kl_parts_add_up_to_the_gaussian_kl():
-    probe = _probe_module()
+    probe = load_benchmark("probe_update_kl")
     g = torch.Generator().manual_seed(0)
     m1, m2 = torch.randn(5, 3, generator=g), torch.randn(5, 3, generator=g)
     s1, s2 = torch.rand(5, 3, generator=g) + 0.1, torch.rand(5, 3, generator=g) + 0.1
@@ -38,7 +28,7 @@ def test_kl_parts_add_up_to_the_gaussian_kl():
 
 def test_probe_records_every_mini_batch_of_an_update(tmp_path):
     register_tasks()
-    probe = _probe_module()
+    probe = load_benchmark("probe_update_kl")
     out = tmp_path / "kl.json"
     result = probe.main(["--task", "pm_np3o", "--device", "cpu", "--num-envs", "8", "--untrained", "--iterations", "1",
                          "--json", str(out)])
