@@ -29,7 +29,9 @@ def evaluate_policy(env, policy, num_steps: int, on_step=None) -> dict:
 
     Whether the robot walks to its targets: per swing, the target's horizontal distance from the base where the
     previous swing (or the reset) left it and at T; the reach error is also reported binned by the first
-    (``reach_by_start_distance``)."""
+    (``reach_by_start_distance``). How long the policy had to get there: the command's lead time, from the step its
+    command for that target first became valid (perceived: the filter's first trusted estimate; ground truth: the
+    launch) to T, 0 for a swing whose command never became valid."""
     from legged_badminton.envs.base.mdp import base_pos_court  # the frame of swing_results' targets
 
     rows: dict[str, list] = {}
@@ -38,6 +40,10 @@ def evaluate_policy(env, policy, num_steps: int, on_step=None) -> dict:
     limit = _current_limit(env)
     obs = env.get_observations()
     start_xy = base_pos_court(env)
+    # the step at which the current target's command first became valid; -1: not yet
+    valid_from = torch.full((env.num_envs,), -1, dtype=torch.long, device=env.device)
+    if swing is not None:
+        valid_from = torch.where(swing.obs_valid, 0, valid_from)
     for i in range(num_steps):
         obs, _, dones, extras = env.step(policy(obs))
         if swing is not None:
@@ -47,6 +53,9 @@ def evaluate_policy(env, policy, num_steps: int, on_step=None) -> dict:
             res["start_distance"] = torch.linalg.vector_norm(res["target_pos"][:, :2] - start_xy[ev], dim=-1)
             res["end_distance"] = torch.linalg.vector_norm(res["target_pos"][:, :2] - xy[ev], dim=-1)
             start_xy = torch.where((ev | dones)[:, None], xy, start_xy)
+            res["command_lead_time"] = torch.where(valid_from >= 0, (i + 1 - valid_from) * env.dt, 0.0)[ev]
+            valid_from = torch.where(ev | dones, -1, valid_from)  # from here on the next target's command
+            valid_from = torch.where((valid_from < 0) & swing.obs_valid, i + 1, valid_from)
             for k, v in res.items():
                 rows.setdefault(k, []).append(v.cpu())
         if limit is not None:
@@ -78,7 +87,10 @@ def evaluate_policy(env, policy, num_steps: int, on_step=None) -> dict:
         out["racket_speed_mean"] = _mean(r["ee_vel"].norm(dim=-1))
         out["target_start_distance_mean"] = _mean(r["start_distance"])
         out["base_approach_mean"] = _mean(r["start_distance"] - r["end_distance"])
-        out["reach_by_start_distance"] = reach_by_distance(r["start_distance"], e, radius)
+        lead = r["command_lead_time"]
+        out["command_lead_time_mean"] = _mean(lead)
+        out["command_never_valid_rate"] = _mean(lead == 0)
+        out["reach_by_start_distance"] = reach_by_distance(r["start_distance"], e, radius, lead_time=lead)
     if limit is not None:
         out["arm_current_over_limit_rate"] = over / max(steps_counted, 1)
     out.update({"episodes_ended": episodes, "falls": terminated,
@@ -91,16 +103,19 @@ DISTANCE_BINS = (0.0, 0.5, 1.0, 1.5, 2.0, math.inf)  # m, the target's horizonta
 
 
 def reach_by_distance(distance: torch.Tensor, error: torch.Tensor, radius: float,
-                      edges: tuple[float, ...] = DISTANCE_BINS) -> list[dict]:
+                      edges: tuple[float, ...] = DISTANCE_BINS, lead_time: torch.Tensor | None = None) -> list[dict]:
     """Reach error and success by the target's distance from the base, one row per non-empty bin
     ``[lo, hi)``: near targets need the arm only, far ones locomotion (a policy that has not learned to walk to its
-    targets fails only in the far bins)."""
+    targets fails only in the far bins). With ``lead_time`` (s, per swing) each row also gives its mean: the time the
+    policy had to cover that distance."""
     out = []
     for lo, hi in zip(edges[:-1], edges[1:]):
         m = (distance >= lo) & (distance < hi)
         if m.any():
             out.append({"from_m": lo, "to_m": None if math.isinf(hi) else hi, "swings": int(m.sum()),
                         "reach_error_mean": _mean(error[m]), "success_rate": _mean(error[m] < radius)})
+            if lead_time is not None:
+                out[-1]["lead_time_mean"] = _mean(lead_time[m])
     return out
 
 

@@ -91,6 +91,10 @@ def test_evaluation_reports_the_reach_by_the_targets_distance_from_the_base():
     assert [(r["from_m"], r["to_m"], r["swings"]) for r in rows] == [(0.0, 0.5, 2), (1.0, 1.5, 1), (2.0, None, 1)]
     assert rows[0]["reach_error_mean"] == pytest.approx(0.175) and rows[0]["success_rate"] == 0.5
     assert rows[1]["success_rate"] == 1.0 and rows[2]["success_rate"] == 0.0
+    assert "lead_time_mean" not in rows[0]
+    rows = reach_by_distance(torch.tensor([0.2, 0.4, 1.2]), torch.tensor([0.05, 0.3, 0.08]), 0.1,
+                             lead_time=torch.tensor([0.4, 0.0, 1.0]))
+    assert [r["lead_time_mean"] for r in rows] == [pytest.approx(0.2), pytest.approx(1.0)]
 
     # box targets 0.3-1.0 m ahead and within 0.6 m sideways of the base; a swing every 5 steps
     cfg = small_reach_cfg(num_envs=2, standing_ratio=0.0, first_swing_s=(0.05, 0.05), swing_interval_s=(0.05, 0.05))
@@ -100,6 +104,9 @@ def test_evaluation_reports_the_reach_by_the_targets_distance_from_the_base():
     assert sum(r["swings"] for r in out["reach_by_start_distance"]) == 4
     assert 0.3 - 0.02 <= out["target_start_distance_mean"] <= math.hypot(1.0, 0.6) + 0.02
     assert abs(out["base_approach_mean"]) < 0.05  # zero actions for 0.05 s: the base barely moves
+    # the reach task's command is valid from the moment a target is drawn: 5 steps before each swing
+    assert out["command_lead_time_mean"] == pytest.approx(0.05) and out["command_never_valid_rate"] == 0.0
+    assert all(r["lead_time_mean"] == pytest.approx(0.05) for r in out["reach_by_start_distance"])
     env.close()
 
 
