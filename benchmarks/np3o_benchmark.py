@@ -183,7 +183,7 @@ def plot(runs: list[dict], out_dir: str, prefix: str) -> list[str]:
     return paths
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> Parser:
     parser = Parser(description=__doc__)
     add_flag(parser, "--iterations", type=int, default=600)
     add_flag(parser, "--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -215,7 +215,44 @@ def main(argv: list[str] | None = None) -> int:
     add_flag(parser, "--out", default="docs")
     add_flag(parser, "--prefix", default="n_p3o")
     add_flag(parser, "--threads", type=int, default=0, help="torch CPU threads (0: torch default)")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def _np3o_options(args) -> dict:
+    """The N-P3O options of the command line (named flags, then ``--np3o-option KEY=VALUE`` with VALUE as JSON)."""
+    options = {k: v for k, v in (("kappa_schedule", args.kappa_schedule), ("kappa_lr", args.kappa_lr),
+                                  ("kappa_min", args.kappa_min)) if v is not None}
+    for item in args.np3o_option:
+        key, sep, value = item.partition("=")
+        try:
+            if not sep or not key:
+                raise ValueError("expected KEY=VALUE")
+            options[key] = json.loads(value)
+        except ValueError as exc:
+            raise ValueError(f"--np3o-option {item!r}: {exc}") from None
+    return options
+
+
+def _run_jobs(jobs: list[dict], processes: int, threads: int) -> list[dict]:
+    """Every training run, reported as it finishes; in ``processes`` spawned workers when more than one."""
+    runs = []
+    if processes > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(processes, initializer=_init_worker, initargs=(threads,)) as pool:
+            for r in pool.imap(_run_job, jobs):
+                _report(r)
+                runs.append(r)
+    else:
+        for job in jobs:
+            r = _run_job(job)
+            _report(r)
+            runs.append(r)
+    return runs
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
     if args.iterations < 1 or args.num_envs < 1 or args.jobs < 1:
         print("error: --iterations, --num-envs and --jobs must be >= 1", file=sys.stderr)
         return 2
@@ -227,19 +264,12 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"seed {seed}: speed cap {row['speed_cap']:4.2f} m/s, gain {row['gain']:.0f}: "
                       f"return {row['episode_return']:6.1f}, violation rate {row['violation_rate'] * 100:5.2f} %")
         return 0
+    try:
+        np3o_options = _np3o_options(args)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     os.makedirs(args.out, exist_ok=True)
-
-    np3o_options = {k: v for k, v in (("kappa_schedule", args.kappa_schedule), ("kappa_lr", args.kappa_lr),
-                                       ("kappa_min", args.kappa_min)) if v is not None}
-    for item in args.np3o_option:
-        key, sep, value = item.partition("=")
-        try:
-            if not sep or not key:
-                raise ValueError("expected KEY=VALUE")
-            np3o_options[key] = json.loads(value)
-        except ValueError as exc:
-            print(f"error: --np3o-option {item!r}: {exc}", file=sys.stderr)
-            return 2
     jobs = [
         dict(method=method, seed=seed, iterations=args.iterations, num_envs=args.num_envs,
              penalty_weight=args.penalty_weight, device=args.device, kappa=args.kappa, cost_type=args.cost_type,
@@ -248,20 +278,8 @@ def main(argv: list[str] | None = None) -> int:
         for seed in args.seeds
         for method in args.methods
     ]
-    runs = []
     try:
-        if args.jobs > 1:
-            import multiprocessing as mp
-
-            with mp.get_context("spawn").Pool(args.jobs, initializer=_init_worker, initargs=(args.threads,)) as pool:
-                for r in pool.imap(_run_job, jobs):
-                    _report(r)
-                    runs.append(r)
-        else:
-            for job in jobs:
-                r = _run_job(job)
-                _report(r)
-                runs.append(r)
+        runs = _run_jobs(jobs, args.jobs, args.threads)
     except LeggedBadmintonError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
