@@ -1,5 +1,5 @@
 """Where an update's KL comes from: per mini-batch, the learning rate, the KL of the new policy against the
-rollout's (what rsl-rl's adaptive rate reads) split into its mean and its std part, and the action std.
+rollout's (what rsl-rl's adaptive rate reads) split into its mean and its std part, and the action std (also per action dimension: which joints still explore).
 
     python benchmarks/probe_update_kl.py --task anymal_badminton --device cpu --num_envs 256 [--load_run R | --untrained]
         [--iterations 1] [--json OUT.json]
@@ -76,7 +76,8 @@ def main(argv=None) -> dict:
                      "kl": float(total.mean()), "kl_mean_part": float(parts["mean"].mean()),
                      "kl_std_part": float(parts["std"].mean()), "kl_p99": float(total.quantile(0.99)),
                      "std_mean": float(old[1].mean()), "std_min": float(old[1].min()),
-                     "per_dim_mean_part": [round(float(v), 6) for v in parts["per_dim_mean"]]})
+                     "per_dim_mean_part": [round(float(v), 6) for v in parts["per_dim_mean"]],
+                     "per_dim_std": [round(float(v), 5) for v in old[1].mean(0)]})
         rate_rule(old, new)
 
     alg._adapt_learning_rate = probed
@@ -86,7 +87,7 @@ def main(argv=None) -> dict:
               f"std {r['kl_std_part']:.4f}, p99 {r['kl_p99']:.3f})  std {r['std_mean']:.3f} (min {r['std_min']:.3f})",
               file=sys.stderr)
     result = {"task": spec.name, "checkpoint": checkpoint, "num_envs": env.num_envs, "seed": env_cfg.seed,
-              "desired_kl": alg.desired_kl, "mini_batches": rows}
+              "desired_kl": alg.desired_kl, "action_names": list(getattr(env, "joint_names", [])), "mini_batches": rows}
     if out is not None:
         atomic_write_text(out, json.dumps(result, indent=2) + "\n")
     return result

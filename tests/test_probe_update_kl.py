@@ -38,3 +38,5 @@ def test_probe_records_every_mini_batch_of_an_update(tmp_path):
     assert rows[0]["kl"] == pytest.approx(0.0, abs=1e-7)  # the first mini-batch is still the rollout's policy
     assert all(r["kl"] == pytest.approx(r["kl_mean_part"] + r["kl_std_part"], rel=1e-4, abs=1e-7) for r in rows)
     assert any(r["kl"] > 0 for r in rows[1:])
+    stds = rows[0]["per_dim_std"]
+    assert len(stds) == 2 and sum(stds) / len(stds) == pytest.approx(rows[0]["std_mean"], rel=1e-3)
