@@ -1,5 +1,6 @@
 """Where an update's KL comes from: per mini-batch, the learning rate, the KL of the new policy against the
-rollout's (what rsl-rl's adaptive rate reads) split into its mean and its std part, and the action std (also per action dimension: which joints still explore).
+rollout's (what rsl-rl's adaptive rate reads) split into its mean and its std part, and the action std (also per
+action dimension: which joints still explore).
 
     python benchmarks/probe_update_kl.py --task anymal_badminton --device cpu --num_envs 256 [--load_run R | --untrained]
         [--iterations 1] [--json OUT.json]
