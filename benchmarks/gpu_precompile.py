@@ -64,6 +64,8 @@ def main() -> int:
     ids = {m.get_module_identifier() for m in mods}
     files = [f for d in sorted(ids) if (cache / d).is_dir() for f in sorted((cache / d).iterdir())
              if f.suffix in (".cubin", ".meta") or f.name.endswith(".cubin")]
+    # A fresh checkout has no .gpu/k yet: make the folder rather than fail after minutes of compiling.
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     with tarfile.open(args.out, "w:xz") as tar:
         for f in files:
             tar.add(f, arcname=str(f.relative_to(cache)))
