@@ -17,6 +17,7 @@ DEFAULT_JOINT_POS = {
     "SH_ROT": 0.0, "SH_FLE": -0.6, "EL_FLE": 2.0, "FA_ROT": 0.0, "WRIST_1": 0.0, "WRIST_2": 0.0,
 }
 LEG_BODIES = [".._HIP", ".._THIGH", ".._SHANK"]
+ARM_JOINTS = ("SH_ROT", "SH_FLE", "EL_FLE", "FA_ROT", "WRIST_1", "WRIST_2")
 ARM_GROUP = "arm"  # the actuator group whose current the 8 A fuse limits, and whose dynamics are randomized
 
 

@@ -31,15 +31,11 @@ import torch
 from legged_badminton.envs.badminton.court import court_origin
 from legged_badminton.envs.badminton.deflection import NOMINAL_INCOMING, face_normal_for
 from legged_badminton.envs.base.commands import CommandTerm, CommandTermCfg
+from legged_badminton.envs.base.config import check_range
 from legged_badminton.errors import ConfigError
 from legged_badminton.utils.math import quat_from_yaw, quat_rotate, yaw_from_quat
 
 Range = tuple[float, float]
-
-
-def _check_range(name: str, r: Range, lo: float = -math.inf) -> None:
-    if not (len(r) == 2 and lo <= r[0] <= r[1] and all(math.isfinite(x) for x in r)):
-        raise ConfigError(f"{name}: expected (low, high) with {lo} <= low <= high, got {r}")
 
 
 @dataclass
@@ -55,11 +51,11 @@ class SwingRulesCfg:
     elevation_deg: Range = (10.0, 40.0)  # elevation of the outgoing direction above the horizontal
 
     def validate(self, where: str) -> None:
-        _check_range(f"{where}.height_above_base", self.height_above_base)
-        _check_range(f"{where}.speed", self.speed, 0.0)
-        _check_range(f"{where}.aim_x", self.aim_x)
-        _check_range(f"{where}.aim_y", self.aim_y)
-        _check_range(f"{where}.elevation_deg", self.elevation_deg, -89.0)
+        check_range(f"{where}.height_above_base", self.height_above_base)
+        check_range(f"{where}.speed", self.speed, 0.0)
+        check_range(f"{where}.aim_x", self.aim_x)
+        check_range(f"{where}.aim_y", self.aim_y)
+        check_range(f"{where}.elevation_deg", self.elevation_deg, -89.0)
         if self.elevation_deg[1] > 89.0:
             raise ConfigError(f"{where}.elevation_deg: expected <= 89 deg, got {self.elevation_deg}")
 
@@ -73,8 +69,8 @@ class BoxTargetsCfg:
     incoming_velocity: tuple[float, float, float] = NOMINAL_INCOMING  # the shuttle velocity the normal is made for
 
     def validate(self, where: str) -> None:
-        _check_range(f"{where}.x", self.x)
-        _check_range(f"{where}.y", self.y)
+        check_range(f"{where}.x", self.x)
+        check_range(f"{where}.y", self.y)
 
 
 @dataclass
@@ -96,8 +92,8 @@ class SwingCommandCfg(CommandTermCfg):
         where = "commands.swing"
         if not (isinstance(self.targets_per_episode, int) and self.targets_per_episode >= 1):
             raise ConfigError(f"{where}.targets_per_episode: expected an integer >= 1, got {self.targets_per_episode!r}")
-        _check_range(f"{where}.first_swing_s", self.first_swing_s, 0.0)
-        _check_range(f"{where}.swing_interval_s", self.swing_interval_s, 0.0)
+        check_range(f"{where}.first_swing_s", self.first_swing_s, 0.0)
+        check_range(f"{where}.swing_interval_s", self.swing_interval_s, 0.0)
         if not self.swing_interval_s[0] > 0:
             raise ConfigError(f"{where}.swing_interval_s: expected > 0 s, got {self.swing_interval_s}")
         if not 0.0 <= self.standing_ratio <= 1.0:

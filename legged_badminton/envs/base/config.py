@@ -33,7 +33,7 @@ def _check_number(where: str, x) -> None:
         raise ConfigError(f"{where}: expected a finite number, got {x!r}")
 
 
-def _check_range(where: str, r, lo: float = -math.inf) -> None:
+def check_range(where: str, r, lo: float = -math.inf) -> None:
     ok = isinstance(r, (tuple, list)) and len(r) == 2 and all(_is_number(v) and math.isfinite(v) for v in r)
     if not (ok and lo <= r[0] <= r[1]):
         raise ConfigError(f"{where}: expected (low, high) with {lo} <= low <= high, got {r!r}")
@@ -196,7 +196,7 @@ class ActuatorRandCfg:
         for q in self.QUANTITIES:
             r = getattr(self, q)
             if r is not None:
-                _check_range(f"{where}.{q}", r, lo=0.0)
+                check_range(f"{where}.{q}", r, lo=0.0)
 
 
 @dataclass
@@ -210,9 +210,9 @@ class DomainRandCfg:
 
     def validate(self, where: str = "env.domain_rand") -> None:
         if self.friction_range is not None:
-            _check_range(f"{where}.friction_range", self.friction_range, lo=0.0)
+            check_range(f"{where}.friction_range", self.friction_range, lo=0.0)
         if self.added_base_mass_range is not None:
-            _check_range(f"{where}.added_base_mass_range", self.added_base_mass_range)
+            check_range(f"{where}.added_base_mass_range", self.added_base_mass_range)
         if self.push_interval_s is not None and not self.push_interval_s > 0:
             raise ConfigError(f"{where}.push_interval_s: expected > 0 s or None, got {self.push_interval_s}")
         if not self.max_push_vel_xy >= 0:
