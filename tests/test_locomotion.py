@@ -3,6 +3,8 @@ anymal_locomotion task built and stepped."""
 
 from types import SimpleNamespace
 
+from conftest import load_benchmark
+
 import pytest
 import torch
 
@@ -93,21 +95,53 @@ def test_tracking_rewards_and_arm_deviation():
         rew.joint_deviation_l1(env, joints=("WRIST",))
 
 
-def test_anymal_locomotion_builds_steps_and_observes_its_command():
+@pytest.fixture(scope="module")
+def loco_env():
     spec = get_task("anymal_locomotion")
     cfg = spec.env_cfg()
     cfg.num_envs, cfg.log_interval = 2, 1
     cfg.domain_rand.push_interval_s = None
     env = spec.env_class(cfg, device="cpu")
-    try:
-        term = env.command("velocity")
-        for _ in range(5):
-            obs, rew_, dones, extras = env.step(torch.zeros(2, env.num_actions))
-        assert torch.isfinite(rew_).all()
-        pol = obs["policy"]
-        assert pol.shape == (2, 3 + 3 + 3 + 3 + 3 * env.num_actions)
-        torch.testing.assert_close(pol[:, 9:12], velocity_command(env))  # the command is observed without noise
-        assert torch.equal(velocity_command(env), term.command)
-        assert "Velocity/lin_vel_error" in extras["episode"]
-    finally:
-        env.close()
+    yield env
+    env.close()
+
+
+def test_anymal_locomotion_builds_steps_and_observes_its_command(loco_env):
+    env = loco_env
+    term = env.command("velocity")
+    for _ in range(5):
+        obs, rew_, dones, extras = env.step(torch.zeros(2, env.num_actions))
+    assert torch.isfinite(rew_).all()
+    pol = obs["policy"]
+    assert pol.shape == (2, 3 + 3 + 3 + 3 + 3 * env.num_actions)
+    torch.testing.assert_close(pol[:, 9:12], velocity_command(env))  # the command is observed without noise
+    assert torch.equal(velocity_command(env), term.command)
+    assert "Velocity/lin_vel_error" in extras["episode"]
+
+
+def test_eval_locomotion_holds_the_command_it_reports(loco_env):
+    """The evaluation pins its command through a reset (the actor sees it from the first step) and measures what the
+    base does: with the joints held at their defaults the robot stands, so it reaches ~0 of a 1 m/s command."""
+    env = loco_env
+    seen = []
+
+    def actor(obs):
+        seen.append(obs["policy"][:, 9:12].clone())
+        return torch.zeros(env.num_envs, env.num_actions)
+
+    row = load_benchmark("eval_locomotion").track(env, actor, (1.0, -0.5, 0.25), steps=30, settle=10)
+    assert len(seen) == 30 and all(torch.equal(c, torch.tensor([[1.0, -0.5, 0.25]] * 2)) for c in seen)
+    assert row["commanded"] == [1.0, -0.5, 0.25] and row["fell"] == 0.0
+    assert max(abs(v) for v in row["reached"]) < 0.2
+    assert abs(row["planar_speed_error"] - 1.118) < 0.2
+
+
+def test_eval_locomotion_cli_errors_are_one_line(capsys):
+    from legged_badminton.utils.cli import run_cli
+
+    bench = load_benchmark("eval_locomotion")
+    assert run_cli(bench.main, ["--task", "anymal_locomotion", "--device", "cpu", "--seconds", "2", "--settle", "3"]) == 2
+    assert capsys.readouterr().err.strip().startswith("error: --settle: expected 0 <= settle < --seconds")
+    assert run_cli(bench.main, ["--task", "anymal_reach", "--device", "cpu"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "error: eval_locomotion: task anymal_reach has no 'velocity' command (commands: swing)"
