@@ -11,7 +11,7 @@ from legged_badminton.envs.base.legged_env import LeggedEnv
 from legged_badminton.envs.locomotion import rewards as rew
 from legged_badminton.envs.locomotion.velocity_command import VelocityCommandCfg, velocity_command
 from legged_badminton.envs.registry import register
-from legged_badminton.rl.config import TrainCfg
+from legged_badminton.rl.config import AlgorithmCfg, TrainCfg
 from legged_badminton.robots import anymal_d_dynaarm as robot
 
 
@@ -37,6 +37,10 @@ def make_env_cfg() -> EnvCfg:
         "ang_vel_xy": RewardTermCfg(rew.ang_vel_xy_l2, weight=-0.05),
         "arm_default_pose": RewardTermCfg(rew.joint_deviation_l1, weight=-0.1, params={"joints": robot.ARM_JOINTS}),
         **regularization_rewards(),
+        # legged_gym's scales: the paper's (joint_acc -1e-6, action_rate -0.03, at 100 Hz) made a 256-env CPU run
+        # settle on standing within 150 iterations (docs/anymal_locomotion.md)
+        "joint_acc": RewardTermCfg(mdp.joint_acc_l2, weight=-2.5e-7),
+        "action_rate": RewardTermCfg(mdp.action_rate_l2, weight=-0.01),
         "base_orientation": RewardTermCfg(mdp.base_orientation_l2, weight=-2.0),
         "termination": RewardTermCfg(mdp.termination, weight=-200.0),
     }
@@ -46,7 +50,10 @@ def make_env_cfg() -> EnvCfg:
 
 
 def make_train_cfg() -> TrainCfg:
-    return TrainCfg(experiment_name="anymal_locomotion", max_iterations=1500)
+    # legged_gym's exploration (a state-independent std from 1.0, entropy 0.01 without decay) rather than the
+    # badminton task's (0.5, 0.0016 decaying)
+    return TrainCfg(experiment_name="anymal_locomotion", max_iterations=1500, init_std=1.0, state_dependent_std=False,
+                    entropy_coef_decay=1.0, algorithm=AlgorithmCfg(entropy_coef=0.01))
 
 
 register("anymal_locomotion", LeggedEnv, make_env_cfg, make_train_cfg)
