@@ -50,9 +50,10 @@ def make_env_cfg() -> EnvCfg:
 
 
 def make_train_cfg() -> TrainCfg:
-    # legged_gym's exploration (a state-independent std from 1.0, entropy 0.01 without decay) rather than the
-    # badminton task's (0.5, 0.0016 decaying)
-    return TrainCfg(experiment_name="anymal_locomotion", max_iterations=1500, init_std=1.0, state_dependent_std=False,
+    # legged_gym's exploration (a state-independent std, entropy 0.01 without decay) rather than the badminton task's
+    # (state-dependent, 0.0016 decaying); from legged_gym's std 1.0 the robot fell within 0.7 s for 150 iterations
+    # (Kp 200 at 100 Hz turns 0.5 rad of action noise into saturated torques), so it starts at 0.5
+    return TrainCfg(experiment_name="anymal_locomotion", max_iterations=1500, init_std=0.5, state_dependent_std=False,
                     entropy_coef_decay=1.0, algorithm=AlgorithmCfg(entropy_coef=0.01))
 
 
