@@ -16,10 +16,15 @@ echo "train exit ${PIPESTATUS[0]} after $(( $(date +%s) - START )) s" | tee -a "
 RUN=$(ls -td "$LOGS"/"$TASK"/*/ | head -1)
 CKPT=$(ls "$RUN"/model_*.pt | sed 's/.*model_\([0-9]*\)\.pt/\1 &/' | sort -n | tail -1 | cut -d' ' -f2)
 cp "$CKPT" "$OUT/"; cp "$RUN"/events.out.tfevents.* "$OUT/"
+if [ "$TASK" = anymal_locomotion ]; then  # velocity tracking, command by command (no swings to evaluate)
+  PYTHONUNBUFFERED=1 python benchmarks/eval_locomotion.py --task "$TASK" --logs_root "$LOGS" --num_envs 1024 \
+    --json "$OUT/eval.json" 2>&1 | grep -v "iterations limit reached\|To disable the print warning" | tail -12
+else
 PYTHONUNBUFFERED=1 python -m legged_badminton.evaluate --task "$TASK" --logs_root "$LOGS" --num_envs 4096 \
   --steps "$EVAL_STEPS" --seed 7 --out "$OUT/eval.json" 2> "$OUT/eval.log" | tail -30
-if [ "$TASK" != anymal_reach ]; then  # tasks with shuttles: Level I with the ground-truth command too
+fi
+if [ "$TASK" != anymal_reach ] && [ "$TASK" != anymal_locomotion ]; then  # tasks with shuttles: Level I with the ground-truth command too
   PYTHONUNBUFFERED=1 python -m legged_badminton.evaluate --task "$TASK" --logs_root "$LOGS" --num_envs 4096 \
     --steps "$EVAL_STEPS" --seed 7 --ground_truth_command --out "$OUT/eval_level1.json" 2>> "$OUT/eval.log" | tail -30
 fi
-grep -E "Learning iteration|Swing/success_rate|Swing/position_error|Steps per second|Iteration time" "$OUT/train.log" | tail -10
+grep -E "Learning iteration|Swing/success_rate|Swing/position_error|Velocity/lin_vel_error|Steps per second|Iteration time" "$OUT/train.log" | tail -10
