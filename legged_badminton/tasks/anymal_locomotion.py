@@ -37,8 +37,7 @@ def make_env_cfg() -> EnvCfg:
         "ang_vel_xy": RewardTermCfg(rew.ang_vel_xy_l2, weight=-0.05),
         "arm_default_pose": RewardTermCfg(rew.joint_deviation_l1, weight=-0.1, params={"joints": robot.ARM_JOINTS}),
         **regularization_rewards(),
-        # legged_gym's scales: the paper's (joint_acc -1e-6, action_rate -0.03, at 100 Hz) made a 256-env CPU run
-        # settle on standing within 150 iterations (docs/anymal_locomotion.md)
+        # legged_gym's scales, not the badminton task's (why: docs/anymal_locomotion.md)
         "joint_acc": RewardTermCfg(mdp.joint_acc_l2, weight=-2.5e-7),
         "action_rate": RewardTermCfg(mdp.action_rate_l2, weight=-0.01),
         "base_orientation": RewardTermCfg(mdp.base_orientation_l2, weight=-2.0),
@@ -50,9 +49,8 @@ def make_env_cfg() -> EnvCfg:
 
 
 def make_train_cfg() -> TrainCfg:
-    # legged_gym's exploration (a state-independent std, entropy 0.01 without decay) rather than the badminton task's
-    # (state-dependent, 0.0016 decaying); from legged_gym's std 1.0 the robot fell within 0.7 s for 150 iterations
-    # (Kp 200 at 100 Hz turns 0.5 rad of action noise into saturated torques), so it starts at 0.5
+    # legged_gym's exploration (a state-independent std, entropy 0.01 without decay), from std 0.5 rather than 1.0:
+    # with Kp 200 at 100 Hz, 0.5 rad of action noise saturates the torques (docs/anymal_locomotion.md)
     return TrainCfg(experiment_name="anymal_locomotion", max_iterations=1500, init_std=0.5, state_dependent_std=False,
                     entropy_coef_decay=1.0, algorithm=AlgorithmCfg(entropy_coef=0.01))
 
