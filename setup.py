@@ -5,7 +5,7 @@ INSTALL_REQUIRES = [
     "torch==2.13.0",
     "warp-lang==1.19.0",
     "newton==1.8.0",
-    "mujoco==3.17.0",
+    "mujoco[sysid]==3.17.0",  # the sysid extra: mujoco.sysid (the baseline fit) imports colorama, plotly, ...
     "mujoco-warp==3.17.0",
     "rsl-rl-lib==5.5.1",
     "numpy",
