@@ -93,8 +93,11 @@ def evaluate_policy(env, policy, num_steps: int, on_step=None) -> dict:
         out["reach_by_start_distance"] = reach_by_distance(r["start_distance"], e, radius, lead_time=lead)
     if limit is not None:
         out["arm_current_over_limit_rate"] = over / max(steps_counted, 1)
-    out.update({"episodes_ended": episodes, "falls": terminated,
-                "fall_rate": terminated / episodes if episodes else float("nan"),
+    # per episode begun (every env starts one, every ended one is followed by another): of the episodes that ended
+    # alone it would read 100 % whenever an evaluation is shorter than an episode and only falls end one
+    begun = env.num_envs + episodes
+    out.update({"episodes_ended": episodes, "episodes_begun": begun, "falls": terminated,
+                "fall_rate": terminated / begun,
                 "steps": num_steps, "num_envs": env.num_envs})
     return out
 

@@ -104,6 +104,8 @@ def test_evaluation_reports_the_reach_by_the_targets_distance_from_the_base():
     assert sum(r["swings"] for r in out["reach_by_start_distance"]) == 4
     assert 0.3 - 0.02 <= out["target_start_distance_mean"] <= math.hypot(1.0, 0.6) + 0.02
     assert abs(out["base_approach_mean"]) < 0.05  # zero actions for 0.05 s: the base barely moves
+    # no episode ended in 12 steps: no falls of the 2 episodes begun (not 0 / 0)
+    assert (out["episodes_ended"], out["episodes_begun"], out["fall_rate"]) == (0, 2, 0.0)
     # the reach task's command is valid from the moment a target is drawn: 5 steps before each swing
     assert out["command_lead_time_mean"] == pytest.approx(0.05) and out["command_never_valid_rate"] == 0.0
     assert all(r["lead_time_mean"] == pytest.approx(0.05) for r in out["reach_by_start_distance"])
