@@ -48,6 +48,7 @@ def main(argv=None):
     # every output location is checked before the env is built
     check_output_dir(out_dir, "output directory", create_ok=True)
     check_output_dir(export_dir, "export directory", create_ok=True)
+    out_dir.mkdir(parents=True, exist_ok=True)  # a fresh clone's logs/<experiment>/committed_policy/ for the recording
     rrd = check_output_file(out_dir / "play.rrd", "recording") if args.viewer == "rerun" else None
     from legged_badminton.deploy import export_policy
     from legged_badminton.evaluate import evaluate_policy

@@ -110,8 +110,9 @@ def test_a_fresh_clone_plays_evaluates_and_resumes_the_committed_policy(trained,
     logs = tmp_path / "fresh_logs"  # a fresh clone: nothing trained
     common = ["--task", "anymal_reach", "--device", "cpu", "--num_envs", "2", "--logs_root", str(logs)]
 
-    out = play_main(common + ["--steps", "3", "--viewer", "null"])
+    out = play_main(common + ["--steps", "3"])  # with the recording: its folder under logs/ does not exist yet
     assert out["checkpoint"] == shipped / "model_1.pt"
+    assert out["rrd"] == logs / "anymal_reach" / "committed_policy" / "play.rrd" and out["rrd"].stat().st_size > 0
     assert out["export_dir"] == logs / "anymal_reach" / "committed_policy" / "exported"
     assert (out["export_dir"] / "policy.onnx").is_file()
     metrics = evaluate_main(common + ["--steps", "3"])
