@@ -2,12 +2,16 @@
 # One GPU training call of a task within a wall-clock budget, then the project's evaluation.
 #   bash benchmarks/gpu_train.sh TASK OUT_DIR BUDGET_S [RESUME_LOGS_ROOT] [EVAL_STEPS]
 # Leaves in OUT_DIR: the newest checkpoint, the TensorBoard events file, train.log (MuJoCo-Warp's per-step overflow
-# warnings filtered), eval.json. With RESUME_LOGS_ROOT (a logs root holding <task>/<run>/model_N.pt) it resumes.
+# warnings filtered), eval.json. With RESUME_LOGS_ROOT (a logs root holding <task>/<run>/model_N.pt, or the word
+# `committed` for resources/policies/<task>/) it resumes. Evaluating 4096 envs costs about 0.1 s per step and command (2026-12-22, H100).
 set -u
 TASK=$1; OUT=$2; BUDGET=$3; RESUME_ROOT=${4:-}; EVAL_STEPS=${5:-1600}
 LOGS=/tmp/lb_logs
 mkdir -p "$LOGS" "$OUT"
-if [ -n "$RESUME_ROOT" ]; then cp -r "$RESUME_ROOT"/. "$LOGS"/; RES="--resume"; else RES=""; fi
+# RESUME_ROOT=committed: resume from the policy committed under resources/policies/<task>/ (train.py's fallback
+# when the logs root has no run of the task), so nothing needs carrying
+if [ "$RESUME_ROOT" = committed ]; then RES="--resume"
+elif [ -n "$RESUME_ROOT" ]; then cp -r "$RESUME_ROOT"/. "$LOGS"/; RES="--resume"; else RES=""; fi
 START=$(date +%s)
 PYTHONUNBUFFERED=1 timeout --signal=INT "$BUDGET" python legged_badminton/train.py --task "$TASK" \
   --seed 1 --max_iterations 100000 --logs_root "$LOGS" $RES 2>&1 \
