@@ -1,0 +1,38 @@
+"""The policies the repository ships under resources/policies/<task>/: what a fresh clone plays and resumes."""
+
+import torch
+
+from legged_badminton.utils import checkpoint
+
+TEN_MB = 10 * 10**6
+
+
+def test_the_committed_badminton_checkpoint_holds_what_a_resume_needs():
+    """Small enough to commit, with everything a resume needs: actor, both critics, normalizers, optimizer, kappa."""
+    folder = checkpoint.committed_policy_dir("anymal_badminton")
+    (path,) = sorted(folder.glob("model_*.pt"))
+    assert path.stat().st_size <= TEN_MB and (folder / "README.md").is_file()
+    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    for key in ("actor_state_dict", "critic_state_dict", "cost_critic_state_dict", "optimizer_state_dict"):
+        assert ckpt[key], key
+    assert "obs_normalizer._mean" in ckpt["actor_state_dict"] and "obs_normalizer._mean" in ckpt["critic_state_dict"]
+    state = ckpt["np3o_state"]
+    assert state["constraint_names"] == ["arm_current"] and 0.1 < float(state["kappa"]) < 1.0
+    assert ckpt["iter"] == int(path.stem.split("_")[1]) and ckpt["infos"]["task"] == "anymal_badminton"
+    assert f"model_{ckpt['iter']}.pt" in (folder / "README.md").read_text()
+
+
+def test_the_committed_badminton_policy_reaches_far_better_than_an_untrained_one(tmp_path):
+    """A fresh clone (no run under logs/) evaluates the committed policy; Level I on 4 CPU envs, 3 s, seed 3."""
+    from legged_badminton.evaluate import main as evaluate_main
+
+    common = ["--task", "anymal_badminton", "--device", "cpu", "--num_envs", "4", "--steps", "300", "--seed", "3",
+              "--ground_truth_command", "--logs_root", str(tmp_path / "fresh_logs")]
+    trained = evaluate_main(common)
+    untrained = evaluate_main(common + ["--untrained"])
+    assert trained["checkpoint"].startswith(str(checkpoint.committed_policy_dir("anymal_badminton")))
+    assert trained["swings"] >= 3 and untrained["swings"] == trained["swings"]  # the same targets, drawn by seed
+    # measured at commit time: median reach error 0.13 m against 0.96 m, racket-face error 25 deg against 114 deg
+    assert trained["reach_error_median"] < 0.4 * untrained["reach_error_median"]
+    assert trained["normal_angle_deg_mean"] < 60 < 90 < untrained["normal_angle_deg_mean"]
+    assert trained["fall_rate"] == 0.0
