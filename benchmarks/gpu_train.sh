@@ -12,6 +12,9 @@ mkdir -p "$LOGS" "$OUT"
 # when the logs root has no run of the task), so nothing needs carrying
 if [ "$RESUME_ROOT" = committed ]; then RES="--resume"
 elif [ -n "$RESUME_ROOT" ]; then cp -r "$RESUME_ROOT"/. "$LOGS"/; RES="--resume"; else RES=""; fi
+# a process of an earlier call still on the GPU (cut off by the command limit) slows this one: say so in the log
+OTHERS=$(nvidia-smi --query-compute-apps=pid,process_name,used_memory --format=csv,noheader 2>/dev/null)
+[ -n "$OTHERS" ] && echo "gpu_train: other processes on the GPU at the start: $OTHERS" | tee "$OUT/gpu_others.txt"
 START=$(date +%s)
 PYTHONUNBUFFERED=1 timeout --signal=INT "$BUDGET" python legged_badminton/train.py --task "$TASK" \
   --seed 1 --max_iterations 100000 --logs_root "$LOGS" $RES 2>&1 \

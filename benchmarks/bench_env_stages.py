@@ -1,0 +1,208 @@
+"""Where an env step's time goes: each phase of ``LeggedEnv.step`` timed on the device and on the host.
+
+    python benchmarks/bench_env_stages.py --task anymal_badminton --num_envs 4096 [--steps 100] [--kernels 15]
+                                          [--json OUT.json]
+
+The phases, in step order: ``pre`` (actions to joint targets), ``physics`` (the captured Newton graph), ``post``
+(derived state, pushes, the command terms with the perception, terminations, rewards, costs), ``reset_warp`` (the
+solver-side part of the resets), ``after`` (the rest of the resets and the observations) and ``other`` (the stages'
+random-number blocks, the TensorDict, the step's bookkeeping: the total less the phases).
+
+``device_ms``: the time between CUDA events recorded on the torch stream around the phase (the physics joins that
+stream when its Warp section ends), summed over the timed steps, per step. With the host ahead of the device this is
+the phase's kernel time; where the device waits for the host's launches it includes that wait. ``host_ms``: the
+host's time inside the phase (no synchronization): a phase whose host time is as long as its device time is bound by
+its launches, not its kernels. On the CPU both columns are the host's time.
+
+``--kernels K`` then profiles 10 more steps with torch.profiler and lists the K kernels (CPU: operators) with the most
+device time, each with the phase it ran in.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import torch  # noqa: E402
+
+from legged_badminton.utils.cli import Parser, add_flag, int_in  # noqa: E402
+
+PHASES = ("pre", "physics", "post", "reset_warp", "after")
+# the env attribute behind each phase; ``step`` looks each up on the instance at call time
+PHASE_ATTRS = {"pre": "_stage_pre", "physics": "step_physics", "post": "_stage_post_physics",
+               "reset_warp": "_reset_warp", "after": "_stage_after_reset"}
+
+
+class PhaseTimer:
+    """Wraps the env's phase callables; records device events (CUDA) and host time per call."""
+
+    def __init__(self, env):
+        self.env = env
+        self.cuda = torch.device(env.device).type == "cuda"
+        self.events: dict[str, list] = {p: [] for p in PHASES}
+        self.host: dict[str, float] = dict.fromkeys(PHASES, 0.0)
+        self.active = False
+        self._orig = {}
+        for phase, attr in PHASE_ATTRS.items():
+            fn = getattr(env, attr)
+            self._orig[attr] = fn
+            setattr(env, attr, self._wrap(phase, fn))
+
+    def _wrap(self, phase, fn):
+        def timed(*args, **kwargs):
+            if not self.active:
+                return fn(*args, **kwargs)
+            with torch.profiler.record_function(f"env/{phase}"):
+                t = time.perf_counter()
+                if self.cuda:
+                    start, end = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
+                    start.record()
+                out = fn(*args, **kwargs)
+                if self.cuda:
+                    end.record()
+                    self.events[phase].append((start, end))
+                self.host[phase] += time.perf_counter() - t
+            return out
+        return timed
+
+    def restore(self):
+        for attr, fn in self._orig.items():
+            setattr(self.env, attr, fn)
+
+    def device_s(self) -> dict[str, float]:
+        if not self.cuda:
+            return dict(self.host)
+        torch.cuda.synchronize()
+        return {p: sum(s.elapsed_time(e) for s, e in ev) / 1e3 for p, ev in self.events.items()}
+
+
+def _sync(env):
+    if torch.device(env.device).type == "cuda":
+        import warp as wp
+
+        torch.cuda.synchronize()
+        wp.synchronize_device(env.device)
+
+
+def bench_stages(env, steps: int, warmup: int = 20, seed: int = 0) -> dict:
+    """Per-phase device and host milliseconds per step of ``env.step`` under random actions (std 0.5), after
+    ``warmup`` untimed steps; the phases' shares of the step's wall time; env-steps per second."""
+    gen = torch.Generator(device=env.device).manual_seed(seed)
+    acts = torch.randn(warmup + steps, env.num_envs, env.num_actions, device=env.device, generator=gen) * 0.5
+    timer = PhaseTimer(env)
+    try:
+        for k in range(warmup):
+            env.step(acts[k])
+        _sync(env)
+        timer.active = True
+        t = time.perf_counter()
+        for k in range(steps):
+            env.step(acts[warmup + k])
+        _sync(env)
+        wall = time.perf_counter() - t
+        timer.active = False
+        device = timer.device_s()
+    finally:
+        timer.restore()
+    per = {p: {"device_ms": 1e3 * device[p] / steps, "host_ms": 1e3 * timer.host[p] / steps,
+               "share": device[p] / wall} for p in PHASES}
+    rest = wall - sum(device.values())
+    per["other"] = {"device_ms": 1e3 * rest / steps, "host_ms": float("nan"), "share": rest / wall}
+    return {"num_envs": env.num_envs, "steps": steps, "step_ms": 1e3 * wall / steps,
+            "env_steps_per_s": env.num_envs * steps / wall, "phases": per}
+
+
+def top_kernels(env, steps: int, k: int, seed: int = 1) -> list[dict]:
+    """The ``k`` kernels (CPU: operators) with the most self device time over ``steps`` steps, each with its phase."""
+    from torch.profiler import ProfilerActivity, profile
+
+    cuda = torch.device(env.device).type == "cuda"
+    gen = torch.Generator(device=env.device).manual_seed(seed)
+    acts = torch.randn(steps, env.num_envs, env.num_actions, device=env.device, generator=gen) * 0.5
+    timer = PhaseTimer(env)  # only for the record_function labels
+    timer.active = True
+    acts_list = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if cuda else [])
+    try:
+        with profile(activities=acts_list) as prof:
+            for i in range(steps):
+                env.step(acts[i])
+            _sync(env)
+    finally:
+        timer.restore()
+    events = prof.events()
+    phase_of = _phase_ranges(events)
+    totals: dict[tuple[str, str], float] = {}
+    for e in events:
+        if e.device_type != torch.autograd.DeviceType.CPU or e.name.startswith("env/"):
+            continue
+        if cuda:  # a kernel is attached to the host event that launched it: its phase is that event's
+            items = [(kn.name, kn.duration) for kn in e.kernels]
+        else:  # leaf operators only, so that no time counts twice
+            items = [] if e.cpu_children else [(e.name, e.self_cpu_time_total)]
+        for name, t_us in items:
+            if t_us > 0:
+                key = (name, phase_of(e.time_range.start))
+                totals[key] = totals.get(key, 0.0) + t_us
+    rows = sorted(totals.items(), key=lambda kv: -kv[1])[:k]
+    return [{"name": n[:120], "phase": ph, "ms_per_step": us / 1e3 / steps} for (n, ph), us in rows]
+
+
+def _phase_ranges(events):
+    ranges = [(e.time_range.start, e.time_range.end, e.name[4:]) for e in events if e.name.startswith("env/")
+              and e.device_type == torch.autograd.DeviceType.CPU]
+
+    def phase_of(t_us):
+        for s, e, name in ranges:
+            if s <= t_us <= e:
+                return name
+        return "other"
+    return phase_of
+
+
+def main(argv=None):
+    p = Parser(description=__doc__)
+    add_flag(p, "--task", default="anymal_badminton")
+    add_flag(p, "--num_envs", type=int_in(1), default=4096)
+    add_flag(p, "--steps", type=int_in(1), default=100)
+    add_flag(p, "--kernels", type=int_in(0), default=15, help="list this many top kernels (0: no profile)")
+    add_flag(p, "--device", default="cuda:0" if torch.cuda.is_available() else "cpu")
+    add_flag(p, "--json", help="write results here")
+    add_flag(p, "--verbose", action="store_true", help="Warp's per-module load lines")
+    args = p.parse_args(argv)
+    from legged_badminton.envs import get_task
+    from legged_badminton.utils.progress import configure_warp_output
+
+    configure_warp_output(args.verbose)
+    spec = get_task(args.task)
+    cfg = spec.env_cfg()
+    cfg.num_envs = args.num_envs
+    env = spec.env_class(cfg, device=args.device)
+    out = bench_stages(env, args.steps)
+    out["kernels"] = top_kernels(env, 10, args.kernels) if args.kernels else []
+    card = torch.cuda.get_device_name(0) if args.device.startswith("cuda") else platform.processor() or "cpu"
+    out.update({"task": args.task, "card": card, "date": datetime.date.today().isoformat(),
+                "torch_compiled": bool(getattr(env, "torch_compiled", False))})
+    print(f"\n{args.task}, {args.num_envs} envs on {card}: {out['step_ms']:.2f} ms per step, "
+          f"{out['env_steps_per_s']:,.0f} env-steps/s (compiled stages: {out['torch_compiled']})\n")
+    print("| phase | device ms / step | host ms / step | share of the step |")
+    print("|---|---:|---:|---:|")
+    for name, r in out["phases"].items():
+        print(f"| {name} | {r['device_ms']:.3f} | {r['host_ms']:.3f} | {100 * r['share']:.1f} % |")
+    if out["kernels"]:
+        print("\n| kernel | phase | ms / step |\n|---|---|---:|")
+        for r in out["kernels"]:
+            print(f"| `{r['name']}` | {r['phase']} | {r['ms_per_step']:.3f} |")
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=2, default=float))
+    env.close()
+    return out
+
+
+if __name__ == "__main__":
+    main()

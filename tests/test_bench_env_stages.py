@@ -1,0 +1,35 @@
+"""benchmarks/bench_env_stages.py on a 2-env CPU anymal_reach: every phase of the step timed, nothing lost or
+counted twice, and the env left as it was."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from conftest import load_benchmark, small_reach_cfg
+
+from legged_badminton.envs import get_task
+
+
+def test_the_phases_add_up_to_the_step_and_the_env_is_restored():
+    bench = load_benchmark("bench_env_stages")
+    env = get_task("anymal_reach").env_class(small_reach_cfg(num_envs=2), device="cpu")
+    stepper = type(env).step_physics
+    out = bench.bench_stages(env, steps=3, warmup=1)
+    phases = out["phases"]
+    assert list(phases) == [*bench.PHASES, "other"]
+    assert all(phases[p]["device_ms"] > 0 for p in ("pre", "physics", "post", "after"))
+    assert all(phases[p]["host_ms"] == phases[p]["device_ms"] for p in bench.PHASES)  # CPU: both are host time
+    assert math.isclose(sum(r["share"] for r in phases.values()), 1.0, rel_tol=1e-6)
+    assert math.isclose(sum(r["device_ms"] for r in phases.values()), out["step_ms"], rel_tol=1e-6)
+    assert math.isclose(out["env_steps_per_s"], 2 * 1e3 / out["step_ms"], rel_tol=1e-9)
+    # the wrappers are gone: the env steps through its own methods again
+    assert env.step_physics.__func__ is stepper
+    assert all(not getattr(env, a).__qualname__.endswith("timed") for a in bench.PHASE_ATTRS.values())
+
+    rows = bench.top_kernels(env, steps=2, k=5)
+    assert 0 < len(rows) <= 5 and all(r["ms_per_step"] > 0 for r in rows)
+    assert {r["phase"] for r in rows} <= {*bench.PHASES, "other"} and rows[0]["phase"] != "other"
+    assert [r["ms_per_step"] for r in rows] == sorted((r["ms_per_step"] for r in rows), reverse=True)
+    env.step(torch.zeros(2, env.num_actions))
+    env.close()
