@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import copy
+import math
+import sys
 
 import pytest
 import torch
@@ -353,6 +355,34 @@ def test_update_logs_constraint_stats_and_std_spread():
         alg.actor(obs, stochastic_output=True)
         assert float(alg.actor.output_std.mean(-1).std()) > 1e-4
     assert alg.num_updates == 1
+
+
+def test_update_reads_its_losses_once_not_per_mini_batch(monkeypatch):
+    """The logged losses are summed on the device: the update's ``.item()`` / ``.tolist()`` reads do not grow with
+    the number of mini-batches (each was a host-device synchronization on the GPU). The KL-adaptive learning rate
+    (off here) still compares on the host, once per mini-batch, as rsl-rl's PPO does."""
+    counts = {}
+    for mini_batches in (2, 8):
+        runner = make_runner(num_envs=16, steps=8, num_mini_batches=mini_batches, schedule="fixed")
+        alg = runner.alg
+        obs = rollout(runner)
+        with torch.inference_mode():
+            alg.compute_returns(obs)
+        reads = [0]
+        for name in ("item", "tolist"):
+            orig = getattr(torch.Tensor, name)
+
+            def counted(self, *a, _orig=orig, **k):
+                # torch's own CPU-side reads (Adam's step counter lives on the host) are not device reads
+                if not sys._getframe(1).f_globals.get("__name__", "").startswith("torch."):
+                    reads[0] += 1
+                return _orig(self, *a, **k)
+            monkeypatch.setattr(torch.Tensor, name, counted)
+        losses = alg.update()
+        monkeypatch.undo()
+        counts[mini_batches] = reads[0]
+        assert all(math.isfinite(losses[k]) for k in ("value", "surrogate", "entropy", "cost_value", "cost_penalty"))
+    assert counts[2] == counts[8]
 
 
 def test_save_load_round_trip(tmp_path):

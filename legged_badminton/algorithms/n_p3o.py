@@ -290,16 +290,19 @@ class NP3O(PPO):
         return loss / (1.0 + self.kappa.sum()) if self.normalize_policy_loss else loss
 
     def update(self) -> dict[str, float]:
-        sums = {"value": 0.0, "surrogate": 0.0, "entropy": 0.0, "cost_value": 0.0, "cost_penalty": 0.0}
+        # the logged losses are summed on the device and read once per update: an ``.item()`` per mini-batch made the
+        # host wait for the device's backward pass and optimizer step 20 times an iteration
+        names = ("value", "surrogate", "entropy", "cost_value", "cost_penalty")
+        sums = torch.zeros(len(names), device=self.device)
         sums_std = torch.zeros(2, device=self.device)
         sums_loss_c = torch.zeros(self.num_constraints, device=self.device)
         num_batches = 0
         for batch in self.storage.mini_batch_generator(self.num_mini_batches, self.num_learning_epochs):
             losses = self._mini_batch_losses(batch)
             self._gradient_step(losses.total)
-            for key, value in losses.logged().items():
-                sums[key] += value.item()
             with torch.no_grad():
+                logged = losses.logged()
+                sums += torch.stack([logged[n].detach().float() for n in names])
                 # Spread of the state-dependent std across the batch: std over samples of the per-sample mean std.
                 per_sample_std = self.actor.output_std.detach().float().mean(-1)
                 # a one-sample mini-batch has no spread (std's n - 1 would be 0)
@@ -313,7 +316,7 @@ class NP3O(PPO):
         self.critic.update_normalization(obs)
         self.cost_critic.update_normalization(obs)
 
-        loss_dict = {key: value / num_batches for key, value in sums.items()}
+        loss_dict = dict(zip(names, (sums / num_batches).tolist()))
         std_stats = (sums_std / num_batches).tolist()
         loss_dict["action_std_mean"] = std_stats[0]
         loss_dict["action_std_spread"] = std_stats[1]
