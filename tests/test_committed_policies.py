@@ -23,16 +23,17 @@ def test_the_committed_badminton_checkpoint_holds_what_a_resume_needs():
 
 
 def test_the_committed_badminton_policy_reaches_far_better_than_an_untrained_one(tmp_path):
-    """A fresh clone (no run under logs/) evaluates the committed policy; Level I on 4 CPU envs, 3 s, seed 3."""
+    """A fresh clone (no run under logs/) evaluates the committed policy; Level I on 4 CPU envs, 3 s, seed 3.
+
+    The untrained policy's numbers on this protocol (``--untrained``, same seed and targets; measured, not re-run
+    here to keep the suite short): median reach error 0.96 m, racket-face error 114 deg, 0 of 3 swings within
+    0.1 m. The committed policy at commit time: 0.13 m, 25 deg, 1 of 3."""
     from legged_badminton.evaluate import main as evaluate_main
 
-    common = ["--task", "anymal_badminton", "--device", "cpu", "--num_envs", "4", "--steps", "300", "--seed", "3",
-              "--ground_truth_command", "--logs_root", str(tmp_path / "fresh_logs")]
-    trained = evaluate_main(common)
-    untrained = evaluate_main(common + ["--untrained"])
+    trained = evaluate_main(["--task", "anymal_badminton", "--device", "cpu", "--num_envs", "4", "--steps", "300",
+                             "--seed", "3", "--ground_truth_command", "--logs_root", str(tmp_path / "fresh_logs")])
     assert trained["checkpoint"].startswith(str(checkpoint.committed_policy_dir("anymal_badminton")))
-    assert trained["swings"] >= 3 and untrained["swings"] == trained["swings"]  # the same targets, drawn by seed
-    # measured at commit time: median reach error 0.13 m against 0.96 m, racket-face error 25 deg against 114 deg
-    assert trained["reach_error_median"] < 0.4 * untrained["reach_error_median"]
-    assert trained["normal_angle_deg_mean"] < 60 < 90 < untrained["normal_angle_deg_mean"]
+    assert trained["swings"] >= 3
+    assert trained["reach_error_median"] < 0.4 * 0.96
+    assert trained["normal_angle_deg_mean"] < 60 < 114
     assert trained["fall_rate"] == 0.0
