@@ -1,7 +1,7 @@
 """Where an env step's time goes: each phase of ``LeggedEnv.step`` timed on the device and on the host.
 
     python benchmarks/bench_env_stages.py --task anymal_badminton --num_envs 4096 [--steps 100] [--kernels 15]
-                                          [--json OUT.json]
+                                          [--terms] [--json OUT.json]
 
 The phases, in step order: ``pre`` (actions to joint targets), ``physics`` (the captured Newton graph), ``post``
 (derived state, pushes, the command terms with the perception, terminations, rewards, costs), ``reset_warp`` (the
@@ -15,7 +15,9 @@ host's time inside the phase (no synchronization): a phase whose host time is as
 its launches, not its kernels. On the CPU both columns are the host's time.
 
 ``--kernels K`` then profiles 10 more steps with torch.profiler and lists the K kernels (CPU: operators) with the most
-device time, each with the phase it ran in.
+device time, each with the phase it ran in. ``--terms`` builds a second env with eager stages and times each of the
+task's terms inside them (command terms' update and reset, reward and observation terms, refresh, terminations,
+constraints): the cost of each before Inductor fuses them.
 """
 
 from __future__ import annotations
@@ -40,25 +42,33 @@ PHASE_ATTRS = {"pre": "_stage_pre", "physics": "step_physics", "post": "_stage_p
 
 
 class PhaseTimer:
-    """Wraps the env's phase callables; records device events (CUDA) and host time per call."""
+    """Wraps callables (``name -> (object, attribute)``; default: the env's phases); records device events (CUDA)
+    and host time per call. A callable reached under two names is timed under the first."""
 
-    def __init__(self, env):
+    def __init__(self, env, targets: dict[str, tuple[object, str]] | None = None):
         self.env = env
         self.cuda = torch.device(env.device).type == "cuda"
-        self.events: dict[str, list] = {p: [] for p in PHASES}
-        self.host: dict[str, float] = dict.fromkeys(PHASES, 0.0)
+        targets = targets if targets is not None else {p: (env, a) for p, a in PHASE_ATTRS.items()}
+        self.names = list(targets)
+        self.events: dict[str, list] = {p: [] for p in self.names}
+        self.host: dict[str, float] = dict.fromkeys(self.names, 0.0)
+        self.calls: dict[str, int] = dict.fromkeys(self.names, 0)
         self.active = False
-        self._orig = {}
-        for phase, attr in PHASE_ATTRS.items():
-            fn = getattr(env, attr)
-            self._orig[attr] = fn
-            setattr(env, attr, self._wrap(phase, fn))
+        self._orig: list[tuple[object, str, object]] = []
+        seen = set()
+        for name, (obj, attr) in targets.items():
+            if (id(obj), attr) in seen:
+                continue
+            seen.add((id(obj), attr))
+            fn = getattr(obj, attr)
+            self._orig.append((obj, attr, fn))
+            setattr(obj, attr, self._wrap(name, fn))
 
-    def _wrap(self, phase, fn):
+    def _wrap(self, name, fn):
         def timed(*args, **kwargs):
             if not self.active:
                 return fn(*args, **kwargs)
-            with torch.profiler.record_function(f"env/{phase}"):
+            with torch.profiler.record_function(f"env/{name}"):
                 t = time.perf_counter()
                 if self.cuda:
                     start, end = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
@@ -66,20 +76,64 @@ class PhaseTimer:
                 out = fn(*args, **kwargs)
                 if self.cuda:
                     end.record()
-                    self.events[phase].append((start, end))
-                self.host[phase] += time.perf_counter() - t
+                    self.events[name].append((start, end))
+                self.host[name] += time.perf_counter() - t
+                self.calls[name] += 1
             return out
         return timed
 
     def restore(self):
-        for attr, fn in self._orig.items():
-            setattr(self.env, attr, fn)
+        for obj, attr, fn in reversed(self._orig):
+            setattr(obj, attr, fn)
 
     def device_s(self) -> dict[str, float]:
         if not self.cuda:
             return dict(self.host)
         torch.cuda.synchronize()
         return {p: sum(s.elapsed_time(e) for s, e in ev) / 1e3 for p, ev in self.events.items()}
+
+
+def term_targets(env) -> dict[str, tuple[object, str]]:
+    """The task's own parts inside the phases: the command terms' update and reset, every reward and observation
+    term, the state refresh, the terminations and the constraints."""
+    t = {"refresh": (env, "_refresh"), "termination": (env, "_check_termination")}
+    for n, term in env.command_manager.terms.items():
+        for m in ("update", "reset"):
+            if callable(getattr(term, m, None)):
+                t[f"command/{n}.{m}"] = (term, m)
+    for n, term in env.reward_terms.items():
+        t[f"reward/{n}"] = (term, "func")
+    for g, group in env.cfg.observations.items():
+        for n, term in group.terms.items():
+            t[f"obs/{g}.{n}"] = (term, "func")
+    if env.constraint_manager is not None:
+        t["constraints"] = (env.constraint_manager, "compute")
+    return t
+
+
+def bench_terms(env, steps: int, warmup: int = 10, seed: int = 0) -> list[dict]:
+    """Device and host milliseconds per step of each of ``term_targets`` (eager envs only: a timer inside a
+    compiled stage would break its graph), most expensive first."""
+    if getattr(env, "torch_compiled", False):
+        raise ValueError("bench_terms: build the env with torch_compile='never' (timers inside compiled stages)")
+    gen = torch.Generator(device=env.device).manual_seed(seed)
+    acts = torch.randn(warmup + steps, env.num_envs, env.num_actions, device=env.device, generator=gen) * 0.5
+    timer = PhaseTimer(env, term_targets(env))
+    try:
+        for k in range(warmup):
+            env.step(acts[k])
+        _sync(env)
+        timer.active = True
+        for k in range(steps):
+            env.step(acts[warmup + k])
+        _sync(env)
+        timer.active = False
+        device = timer.device_s()
+    finally:
+        timer.restore()
+    rows = [{"name": n, "device_ms": 1e3 * device[n] / steps, "host_ms": 1e3 * timer.host[n] / steps,
+             "calls_per_step": timer.calls[n] / steps} for n in timer.names if timer.calls[n]]
+    return sorted(rows, key=lambda r: -r["device_ms"])
 
 
 def _sync(env):
@@ -171,6 +225,8 @@ def main(argv=None):
     add_flag(p, "--num_envs", type=int_in(1), default=4096)
     add_flag(p, "--steps", type=int_in(1), default=100)
     add_flag(p, "--kernels", type=int_in(0), default=15, help="list this many top kernels (0: no profile)")
+    add_flag(p, "--terms", action="store_true",
+             help="also time each command, reward and observation term, on a second, eager env")
     add_flag(p, "--device", default="cuda:0" if torch.cuda.is_available() else "cpu")
     add_flag(p, "--json", help="write results here")
     add_flag(p, "--verbose", action="store_true", help="Warp's per-module load lines")
@@ -198,9 +254,18 @@ def main(argv=None):
         print("\n| kernel | phase | ms / step |\n|---|---|---:|")
         for r in out["kernels"]:
             print(f"| `{r['name']}` | {r['phase']} | {r['ms_per_step']:.3f} |")
+    env.close()
+    if args.terms:  # eager: the per-term cost before fusion, i.e. which term issues the heavy or the many kernels
+        cfg = spec.env_cfg()
+        cfg.num_envs, cfg.torch_compile = args.num_envs, "never"
+        env = spec.env_class(cfg, device=args.device)
+        out["terms_eager"] = bench_terms(env, min(args.steps, 50))
+        env.close()
+        print("\n| term (eager env) | device ms / step | host ms / step | calls / step |\n|---|---:|---:|---:|")
+        for r in out["terms_eager"][:30]:
+            print(f"| {r['name']} | {r['device_ms']:.3f} | {r['host_ms']:.3f} | {r['calls_per_step']:.2f} |")
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=2, default=float))
-    env.close()
     return out
 
 

@@ -23,5 +23,5 @@ T=$(left)
   --json "$OUT/bench_env_g1_badminton.json" 2>&1 | quiet | tail -4
 T=$(left)  # where the badminton step's time goes (docs/performance.md: 1.92x of its physics on 2026-12-22)
 [ "$T" -gt 60 ] && timeout "$T" python benchmarks/bench_env_stages.py --task anymal_badminton --num_envs 4096 \
-  --steps 100 --kernels 25 --json "$OUT/bench_env_stages_anymal_badminton.json" 2>&1 | quiet | tail -40
+  --steps 100 --kernels 25 --terms --json "$OUT/bench_env_stages_anymal_badminton.json" 2>&1 | quiet | tail -40
 echo "total $(( $(date +%s) - START )) s"

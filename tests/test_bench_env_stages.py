@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 import torch
 from conftest import load_benchmark, small_reach_cfg
 
@@ -31,5 +32,19 @@ def test_the_phases_add_up_to_the_step_and_the_env_is_restored():
     assert 0 < len(rows) <= 5 and all(r["ms_per_step"] > 0 for r in rows)
     assert {r["phase"] for r in rows} <= {*bench.PHASES, "other"} and rows[0]["phase"] != "other"
     assert [r["ms_per_step"] for r in rows] == sorted((r["ms_per_step"] for r in rows), reverse=True)
+    # the task's own terms inside the phases (an eager env: the CPU's), each restored afterwards
+    funcs = {n: t.func for n, t in env.reward_terms.items()}
+    terms = bench.bench_terms(env, steps=2, warmup=1)
+    names = [r["name"] for r in terms]
+    assert "command/swing.update" in names and "refresh" in names and "reward/torques" in names
+    assert any(n.startswith("obs/policy.") for n in names)
+    assert [r["device_ms"] for r in terms] == sorted((r["device_ms"] for r in terms), reverse=True)
+    by_name = {r["name"]: r for r in terms}
+    assert by_name["refresh"]["calls_per_step"] >= 1 and by_name["reward/torques"]["calls_per_step"] == 1
+    assert {n: t.func for n, t in env.reward_terms.items()} == funcs
+    env.torch_compiled = True  # a compiled env is refused: timers inside its stages would break their graphs
+    with pytest.raises(ValueError, match="torch_compile='never'"):
+        bench.bench_terms(env, steps=1)
+    env.torch_compiled = False
     env.step(torch.zeros(2, env.num_actions))
     env.close()
