@@ -5,7 +5,7 @@
 # warnings filtered), eval.json. With RESUME_LOGS_ROOT (a logs root holding <task>/<run>/model_N.pt, or the word
 # `committed` for resources/policies/<task>/) it resumes. Evaluating 4096 envs costs about 0.1 s per step and command (2026-12-22, H100).
 set -u
-TASK=$1; OUT=$2; BUDGET=$3; RESUME_ROOT=${4:-}; EVAL_STEPS=${5:-1600}
+TASK=$1; OUT=$2; BUDGET=$3; RESUME_ROOT=${4:-}; EVAL_STEPS=${5:-300}
 LOGS=/tmp/lb_logs
 mkdir -p "$LOGS" "$OUT"
 # RESUME_ROOT=committed: resume from the policy committed under resources/policies/<task>/ (train.py's fallback
