@@ -4,7 +4,7 @@
 #   bash benchmarks/gpu_bench_and_train.sh TASK OUT_DIR TOTAL_S [RESUME_LOGS_ROOT] [EVAL_STEPS]
 # Staging first (docs/gpu_runbook.md): the warp and wheel unpack calls, then this call carrying .gpu/k (kernels).
 set -u
-TASK=$1; OUT=$2; TOTAL=$3; RESUME_ROOT=${4:-}; EVAL_STEPS=${5:-500}
+TASK=$1; OUT=$2; TOTAL=$3; RESUME_ROOT=${4:-}; EVAL_STEPS=${5:-300}
 START=$(date +%s)
 mkdir -p "$OUT" ~/.gpu-stage/warp-cache/1.19.0
 if [ -f .gpu/k/kernels_sm90.tar.xz ]; then tar -xJf .gpu/k/kernels_sm90.tar.xz -C ~/.gpu-stage/warp-cache/1.19.0; fi
