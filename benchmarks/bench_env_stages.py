@@ -93,6 +93,39 @@ class PhaseTimer:
         return {p: sum(s.elapsed_time(e) for s, e in ev) / 1e3 for p, ev in self.events.items()}
 
 
+def _sync(env):
+    if torch.device(env.device).type == "cuda":
+        import warp as wp
+
+        torch.cuda.synchronize()
+        wp.synchronize_device(env.device)
+
+
+def _random_actions(env, n: int, seed: int) -> torch.Tensor:
+    gen = torch.Generator(device=env.device).manual_seed(seed)
+    return torch.randn(n, env.num_envs, env.num_actions, device=env.device, generator=gen) * 0.5
+
+
+def _timed_steps(env, timer: PhaseTimer, steps: int, warmup: int, seed: int) -> tuple[float, dict[str, float]]:
+    """``warmup`` untimed then ``steps`` timed env steps under random actions (std 0.5); the wall time of the timed
+    steps and the timer's device seconds per name. The env's callables are restored in every case."""
+    acts = _random_actions(env, warmup + steps, seed)
+    try:
+        for k in range(warmup):
+            env.step(acts[k])
+        _sync(env)
+        timer.active = True
+        t = time.perf_counter()
+        for k in range(steps):
+            env.step(acts[warmup + k])
+        _sync(env)
+        wall = time.perf_counter() - t
+        timer.active = False
+        return wall, timer.device_s()
+    finally:
+        timer.restore()
+
+
 def term_targets(env) -> dict[str, tuple[object, str]]:
     """The task's own parts inside the phases: the command terms' update and reset, every reward and observation
     term, the state refresh, the terminations and the constraints."""
@@ -116,54 +149,18 @@ def bench_terms(env, steps: int, warmup: int = 10, seed: int = 0) -> list[dict]:
     compiled stage would break its graph), most expensive first."""
     if getattr(env, "torch_compiled", False):
         raise ValueError("bench_terms: build the env with torch_compile='never' (timers inside compiled stages)")
-    gen = torch.Generator(device=env.device).manual_seed(seed)
-    acts = torch.randn(warmup + steps, env.num_envs, env.num_actions, device=env.device, generator=gen) * 0.5
     timer = PhaseTimer(env, term_targets(env))
-    try:
-        for k in range(warmup):
-            env.step(acts[k])
-        _sync(env)
-        timer.active = True
-        for k in range(steps):
-            env.step(acts[warmup + k])
-        _sync(env)
-        timer.active = False
-        device = timer.device_s()
-    finally:
-        timer.restore()
+    _, device = _timed_steps(env, timer, steps, warmup, seed)
     rows = [{"name": n, "device_ms": 1e3 * device[n] / steps, "host_ms": 1e3 * timer.host[n] / steps,
              "calls_per_step": timer.calls[n] / steps} for n in timer.names if timer.calls[n]]
     return sorted(rows, key=lambda r: -r["device_ms"])
 
 
-def _sync(env):
-    if torch.device(env.device).type == "cuda":
-        import warp as wp
-
-        torch.cuda.synchronize()
-        wp.synchronize_device(env.device)
-
-
 def bench_stages(env, steps: int, warmup: int = 20, seed: int = 0) -> dict:
     """Per-phase device and host milliseconds per step of ``env.step`` under random actions (std 0.5), after
     ``warmup`` untimed steps; the phases' shares of the step's wall time; env-steps per second."""
-    gen = torch.Generator(device=env.device).manual_seed(seed)
-    acts = torch.randn(warmup + steps, env.num_envs, env.num_actions, device=env.device, generator=gen) * 0.5
     timer = PhaseTimer(env)
-    try:
-        for k in range(warmup):
-            env.step(acts[k])
-        _sync(env)
-        timer.active = True
-        t = time.perf_counter()
-        for k in range(steps):
-            env.step(acts[warmup + k])
-        _sync(env)
-        wall = time.perf_counter() - t
-        timer.active = False
-        device = timer.device_s()
-    finally:
-        timer.restore()
+    wall, device = _timed_steps(env, timer, steps, warmup, seed)
     per = {p: {"device_ms": 1e3 * device[p] / steps, "host_ms": 1e3 * timer.host[p] / steps,
                "share": device[p] / wall} for p in PHASES}
     rest = wall - sum(device.values())
@@ -177,8 +174,7 @@ def top_kernels(env, steps: int, k: int, seed: int = 1) -> list[dict]:
     from torch.profiler import ProfilerActivity, profile
 
     cuda = torch.device(env.device).type == "cuda"
-    gen = torch.Generator(device=env.device).manual_seed(seed)
-    acts = torch.randn(steps, env.num_envs, env.num_actions, device=env.device, generator=gen) * 0.5
+    acts = _random_actions(env, steps, seed)
     timer = PhaseTimer(env)  # only for the record_function labels
     timer.active = True
     acts_list = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if cuda else [])

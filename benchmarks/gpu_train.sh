@@ -3,7 +3,8 @@
 #   bash benchmarks/gpu_train.sh TASK OUT_DIR BUDGET_S [RESUME_LOGS_ROOT] [EVAL_STEPS]
 # Leaves in OUT_DIR: the newest checkpoint, the TensorBoard events file, train.log (MuJoCo-Warp's per-step overflow
 # warnings filtered), eval.json. With RESUME_LOGS_ROOT (a logs root holding <task>/<run>/model_N.pt, or the word
-# `committed` for resources/policies/<task>/) it resumes. Evaluating 4096 envs costs about 0.1 s per step and command (2026-12-22, H100).
+# `committed` for resources/policies/<task>/) it resumes. Evaluating
+# 4096 envs costs about 0.1 s per step and command on an H100 (docs/gpu_runbook.md).
 set -u
 TASK=$1; OUT=$2; BUDGET=$3; RESUME_ROOT=${4:-}; EVAL_STEPS=${5:-300}
 LOGS=/tmp/lb_logs
