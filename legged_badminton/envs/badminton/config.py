@@ -77,7 +77,9 @@ def rewards(impact_bodies: list[str] | None) -> dict[str, RewardTermCfg]:
     return {
         "ee_pos_tracking": RewardTermCfg(rew.ee_pos_tracking, weight=6400.0, params={"sigma": 0.1}),
         "ee_orientation_tracking": RewardTermCfg(rew.ee_orientation_tracking, weight=1200.0, params={"sigma": 1.0}),
-        "ee_swing_velocity": RewardTermCfg(rew.ee_swing_velocity, weight=1200.0, params={"sigma": 4.0}),
+        # sigma_v (m/s)^2 is ours (the paper gives none): 100 pays half at a 10 m/s error, where 4 gave no gradient
+        # toward a fast swing (docs/anymal_badminton.md, "What has not been learned")
+        "ee_swing_velocity": RewardTermCfg(rew.ee_swing_velocity, weight=1200.0, params={"sigma": 100.0}),
         "perception_error": RewardTermCfg(rew.perception_error, weight=3.0),
         "face_the_net": RewardTermCfg(rew.face_the_net, weight=0.5),
         **regularization_rewards(),

@@ -27,7 +27,7 @@ def ee_orientation_tracking(env, sigma: float = 1.0, command: str = "swing") -> 
     return c.swing_event.float() / (1.0 + dist * dist / sigma)
 
 
-def ee_swing_velocity(env, sigma: float = 4.0, command: str = "swing") -> torch.Tensor:
+def ee_swing_velocity(env, sigma: float = 100.0, command: str = "swing") -> torch.Tensor:
     """delta(t - T) / (1 + ||v*_EE - v_EE||^2 / sigma_v) [sigma_v in (m/s)^2]."""
     c = env.command(command)
     return c.swing_event.float() / (1.0 + c.swing_vel_error * c.swing_vel_error / sigma)
