@@ -17,8 +17,10 @@ elif [ -n "$RESUME_ROOT" ]; then cp -r "$RESUME_ROOT"/. "$LOGS"/; RES="--resume"
 OTHERS=$(nvidia-smi --query-compute-apps=pid,process_name,used_memory --format=csv,noheader 2>/dev/null)
 [ -n "$OTHERS" ] && echo "gpu_train: other processes on the GPU at the start: $OTHERS" | tee "$OUT/gpu_others.txt"
 START=$(date +%s)
-PYTHONUNBUFFERED=1 timeout --signal=INT "$BUDGET" python legged_badminton/train.py --task "$TASK" \
-  --seed 1 --max_iterations 100000 --logs_root "$LOGS" $RES 2>&1 \
+# train.py stops itself at the budget and saves that iteration (--max_wall_s); the timeout's SIGINT, 60 s later, is
+# only a backstop: twice on 2026-12-22 a SIGINT from timeout ended train.py with no save (docs/gpu_runbook.md)
+PYTHONUNBUFFERED=1 timeout --signal=INT $((BUDGET + 60)) python legged_badminton/train.py --task "$TASK" \
+  --seed 1 --max_iterations 100000 --max_wall_s "$BUDGET" --logs_root "$LOGS" $RES 2>&1 \
   | grep --line-buffered -v "iterations limit reached\|To disable the print warning" > "$OUT/train.log"
 echo "train exit ${PIPESTATUS[0]} after $(( $(date +%s) - START )) s" | tee -a "$OUT/train.log"
 RUN=$(ls -td "$LOGS"/"$TASK"/*/ | head -1)

@@ -8,7 +8,7 @@ LOGS=/tmp/lb_logs
 mkdir -p "$LOGS" "$OUT"
 if [ -n "$RESUME_ROOT" ]; then cp -r "$RESUME_ROOT"/. "$LOGS"/; RES="--resume"; else RES=""; fi
 START=$(date +%s)
-PYTHONUNBUFFERED=1 timeout --signal=INT "$BUDGET" python legged_badminton/train.py --task anymal_reach --headless \
+PYTHONUNBUFFERED=1 timeout --signal=INT $((BUDGET + 60)) python legged_badminton/train.py --task anymal_reach --max_wall_s "$BUDGET" --headless \
   --seed 1 --max_iterations 100000 --logs_root "$LOGS" $RES > "$OUT/train.log" 2>&1
 echo "train exit $? after $(( $(date +%s) - START )) s" | tee -a "$OUT/train.log"
 RUN=$(ls -td "$LOGS"/anymal_reach/*/ | head -1)

@@ -2,9 +2,11 @@
 
 Multi-GPU: ``torchrun --nproc_per_node=N legged_badminton/train.py --task=anymal_badminton --distributed``.
 Ctrl-C or SIGTERM stops after the iteration under way and saves it (exit 130 / 143); a second one stops at once.
+``--max_wall_s S`` does the same, with exit 0, once S seconds have passed since the start (env build included).
 """
 
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,7 +30,7 @@ class TrainResult:
     log_dir: Path | None  # None on ranks other than 0
     runner: object
     iterations: int
-    stopped_by: str | None = None  # "SIGINT" / "SIGTERM" when a signal ended the run early
+    stopped_by: str | None = None  # "SIGINT" / "SIGTERM" / "max_wall_s" when a signal or the budget ended the run
 
     @property
     def exit_code(self) -> int:
@@ -36,6 +38,7 @@ class TrainResult:
 
 
 def main(argv=None) -> TrainResult:
+    started = time.monotonic()
     args = make_parser("Train a legged_badminton task with rsl-rl.", "train", prog="train.py").parse_args(argv)
     configure_warp_output(args.verbose)
     if (args.load_run is not None or args.checkpoint is not None) and not args.resume:
@@ -52,12 +55,12 @@ def main(argv=None) -> TrainResult:
         check_output_dir(Path(args.logs_root) / train_cfg.experiment_name, "--logs_root", create_ok=True)
     distributed.init_process_group(world, device)
     try:
-        return _train(args, argv, world, say, spec, env_cfg, train_cfg, device)
+        return _train(args, argv, world, say, spec, env_cfg, train_cfg, device, started)
     finally:
         distributed.shutdown(world)
 
 
-def _train(args, argv, world, say, spec, env_cfg, train_cfg, device) -> TrainResult:
+def _train(args, argv, world, say, spec, env_cfg, train_cfg, device, started: float) -> TrainResult:
     resume = None
     if train_cfg.resume:  # chosen and checked before the env exists and before the new run dir does
         resume = choose_checkpoint(args.logs_root, spec.name, train_cfg, lambda m: say(f"[train] {m}"), world,
@@ -81,7 +84,9 @@ def _train(args, argv, world, say, spec, env_cfg, train_cfg, device) -> TrainRes
             write_run_params(log_dir, env_cfg, train_cfg, runner.cfg, info)
             runner.set_log_dir(log_dir)
             runner.add_git_repo_to_log(str(REPO_ROOT))
-        with GracefulStop() as stop:
+        # the budget counts from the start of train.py: what a time-limited job has left for its last save
+        budget = None if args.max_wall_s is None else max(0.0, args.max_wall_s - (time.monotonic() - started))
+        with GracefulStop(budget_s=budget) as stop:
             try:
                 done = runner.learn(train_cfg.max_iterations, init_at_random_ep_len=True, stop=stop)
             except KeyboardInterrupt:

@@ -107,6 +107,31 @@ def test_sigterm_during_an_update_saves_like_sigint(tmp_path):
     assert any("stopped by SIGTERM after iteration 2" in line for line in err)
 
 
+def test_wall_clock_budget_saves_the_iteration_under_way_and_exits_0(tmp_path):
+    """--max_wall_s counts from the start of train.py: a budget spent before the first iteration still runs and
+    saves that one iteration, with no signal involved."""
+    code, err, result = _train(tmp_path, "--max_iterations", "5", "--max_wall_s", "0.001")
+    assert code == 0 and result.stopped_by == "max_wall_s"
+    run = _only_run(tmp_path)
+    assert sorted(p.name for p in run.glob("model_*.pt")) == ["model_0.pt"]
+    _consistent(read_checkpoint(run / "model_0.pt"), 0)
+    assert any("stopped by max_wall_s after iteration 0" in line for line in err)
+
+
+def test_wall_clock_budget_timer_requests_a_stop():
+    from legged_badminton.rl.stop import GracefulStop
+
+    with GracefulStop(budget_s=0.05) as stop:
+        assert not stop.requested
+        deadline = time.time() + 10
+        while not stop.requested and time.time() < deadline:
+            time.sleep(0.01)
+    assert stop.name == "max_wall_s"
+    with GracefulStop(budget_s=30.0) as stop:  # leaving the context cancels the timer: no late stop
+        pass
+    assert stop._timer is None and not stop.requested
+
+
 def test_sigterm_from_outside_the_process(tmp_path):
     """A plain `kill` / `timeout` on a real process: exit 143, every checkpoint complete, the last iteration saved."""
     proc = subprocess.Popen([sys.executable, str(REPO / "tests" / "pm_task.py"), "--task", "pm_np3o", "--device",

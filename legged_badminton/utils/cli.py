@@ -121,6 +121,9 @@ def make_parser(description: str, kind: str = "train", prog: str | None = None) 
         add_flag(p, "--max_iterations", type=int_in(0), help="training iterations")
         add_flag(p, "--resume", action="store_true", help="continue from a checkpoint (see --load_run/--checkpoint)")
         add_flag(p, "--run_name", help="suffix of the new run directory")
+        add_flag(p, "--max_wall_s", type=finite_float(0.0),
+                 help="wall-clock budget in seconds from the start of train.py: the iteration under way when it runs "
+                      "out finishes and is saved (exit 0), as on a first SIGINT")
         add_flag(p, "--distributed", action="store_true",
                  help="multi-GPU under torchrun: one env per rank on cuda:LOCAL_RANK (implied by torchrun's WORLD_SIZE)")
     load_help = "run to resume" if kind == "train" else "run to load"
