@@ -224,6 +224,8 @@ def main(argv=None):
     add_flag(p, "--terms", action="store_true",
              help="also time each command, reward and observation term, on a second, eager env")
     add_flag(p, "--device", default="cuda:0" if torch.cuda.is_available() else "cpu")
+    add_flag(p, "--compile_mode", choices=("default", "reduce-overhead"), default="default",
+             help="EnvCfg.torch_compile_mode (reduce-overhead: the stages replayed as CUDA graphs)")
     add_flag(p, "--json", help="write results here")
     add_flag(p, "--verbose", action="store_true", help="Warp's per-module load lines")
     args = p.parse_args(argv)
@@ -233,15 +235,20 @@ def main(argv=None):
     configure_warp_output(args.verbose)
     spec = get_task(args.task)
     cfg = spec.env_cfg()
-    cfg.num_envs = args.num_envs
+    cfg.num_envs, cfg.torch_compile_mode = args.num_envs, args.compile_mode
     env = spec.env_class(cfg, device=args.device)
     out = bench_stages(env, args.steps)
+    import torch._dynamo  # noqa: F401  (its counters say whether Inductor skipped a stage's CUDA graph)
+
     out["kernels"] = top_kernels(env, 10, args.kernels) if args.kernels else []
     card = torch.cuda.get_device_name(0) if args.device.startswith("cuda") else platform.processor() or "cpu"
     out.update({"task": args.task, "card": card, "date": datetime.date.today().isoformat(),
-                "torch_compiled": bool(getattr(env, "torch_compiled", False))})
+                "torch_compiled": bool(getattr(env, "torch_compiled", False)), "compile_mode": args.compile_mode,
+                "cuda_graphs": bool(getattr(env, "cuda_graphs", False)),
+                "cudagraph_skips": int(torch._dynamo.utils.counters["inductor"]["cudagraph_skips"])})
     print(f"\n{args.task}, {args.num_envs} envs on {card}: {out['step_ms']:.2f} ms per step, "
-          f"{out['env_steps_per_s']:,.0f} env-steps/s (compiled stages: {out['torch_compiled']})\n")
+          f"{out['env_steps_per_s']:,.0f} env-steps/s (compiled stages: {out['torch_compiled']}, mode "
+          f"{args.compile_mode}, CUDA graphs: {out['cuda_graphs']}, stages skipped by them: {out['cudagraph_skips']})\n")
     print("| phase | device ms / step | host ms / step | share of the step |")
     print("|---|---:|---:|---:|")
     for name, r in out["phases"].items():

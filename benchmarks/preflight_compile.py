@@ -2,10 +2,12 @@
 it emits C++ instead of Triton, the lowering is the same) step like eager ones.
 
     python benchmarks/preflight_compile.py --task anymal_badminton [--num_envs 2] [--steps 30]
+                                           [--device cuda] [--compile_mode reduce-overhead]
 
 Two envs of the task with the same seed and the same random actions, one eager and one compiled; prints the build
 and stepping times and the largest difference of rewards and observations. A lowering error shows up here, in about
 two minutes, instead of in the first minute of a GPU call. Exit 1 when the difference exceeds ``--tolerance``.
+On a GPU, ``--compile_mode reduce-overhead`` checks the CUDA-graph replay of the stages against eager stepping.
 """
 
 from __future__ import annotations
@@ -22,16 +24,18 @@ from legged_badminton.envs.badminton.config import with_trajectory_pool  # noqa:
 from legged_badminton.utils.cli import Parser, add_flag, int_in  # noqa: E402
 
 
-def rollout(spec, mode: str, num_envs: int, steps: int) -> tuple[list[torch.Tensor], float, float]:
+def rollout(spec, mode: str, num_envs: int, steps: int, device: str = "cpu",
+            compile_mode: str = "default") -> tuple[list[torch.Tensor], float, float]:
     """``steps`` steps of seeded random actions; returns rewards and the last observations, build and step times."""
     cfg = spec.env_cfg()
-    cfg.num_envs, cfg.seed, cfg.torch_compile = num_envs, 3, mode
+    cfg.num_envs, cfg.seed, cfg.torch_compile, cfg.torch_compile_mode = num_envs, 3, mode, compile_mode
     if "shuttle" in cfg.commands:  # a small trajectory pool: the build is the pool's simulation otherwise
         with_trajectory_pool(cfg, 256)
     t0 = time.time()
-    env = spec.env_class(cfg, device="cpu")
+    env = spec.env_class(cfg, device=device)
     build = time.time() - t0
     actions = 0.3 * torch.randn(steps, num_envs, env.num_actions, generator=torch.Generator().manual_seed(0))
+    actions = actions.to(device)
     t0 = time.time()
     rewards = []
     for a in actions:
@@ -48,6 +52,9 @@ def main() -> int:
     add_flag(p, "--num_envs", type=int_in(1), default=2)
     add_flag(p, "--steps", type=int_in(1), default=30)
     add_flag(p, "--tolerance", type=float, default=1e-4, help="largest allowed |compiled - eager|")
+    add_flag(p, "--device", default="cpu")
+    add_flag(p, "--compile_mode", choices=("default", "reduce-overhead"), default="default",
+             help="Inductor's mode for the compiled env (reduce-overhead: CUDA graphs, on CUDA only)")
     args = p.parse_args()
     from legged_badminton.envs import get_task
     from legged_badminton.utils.progress import configure_warp_output
@@ -56,10 +63,15 @@ def main() -> int:
     spec = get_task(args.task)
     results = {}
     for mode in ("never", "always"):
-        results[mode], build, stepping = rollout(spec, mode, args.num_envs, args.steps)
-        label = "eager" if mode == "never" else "inductor"
+        results[mode], build, stepping = rollout(spec, mode, args.num_envs, args.steps, args.device,
+                                                 "default" if mode == "never" else args.compile_mode)
+        label = "eager" if mode == "never" else f"inductor ({args.compile_mode})"
         print(f"{label}: build {build:.1f} s, {args.steps} steps {stepping:.1f} s", flush=True)
     diff = max(float((a - b).abs().max()) for a, b in zip(results["never"], results["always"]))
+    if args.compile_mode == "reduce-overhead":  # a stage Inductor could not graph runs without one (logged reason)
+        import torch._dynamo as dynamo
+
+        print(f"stages left without CUDA graphs: {dynamo.utils.counters['inductor']['cudagraph_skips']}")
     print(f"{args.task}: largest |inductor - eager| over rewards and observations: {diff:.3g}")
     return 0 if diff <= args.tolerance else 1
 

@@ -122,6 +122,21 @@ def test_badminton_stages_trace_without_graph_breaks_and_step_like_eager():
     assert float(compiled[:, -2:].sum()) == 2  # both envs were reset inside the rollout (step 45), after a swing (30)
 
 
+def test_cuda_graph_mode_finds_the_state_the_stages_update_in_place(env):
+    """With torch_compile_mode "reduce-overhead" every tensor the stages keep between steps must be a static address
+    of the CUDA graphs: the env's buffers, the command terms' slots, the perception's filter state. Tensors of other
+    devices, and the objects of other libraries, are not collected; on the CPU the env takes no CUDA-graph path."""
+    from legged_badminton.envs.base.compile import persistent_tensors
+
+    found = {id(t) for t in persistent_tensors(env, "cpu")}
+    swing, shuttle = env.command("swing"), env.command("shuttle")
+    for t in (env.actions, env.rew_buf, env.episode_length_buf, env.actuator.target, swing.cur.pos,
+              swing.swing_target_vel, shuttle.shuttle_pos, shuttle.perception.t_fed):
+        assert id(t) in found
+    assert not persistent_tensors(env, "cuda")
+    assert not env.cuda_graphs
+
+
 def test_arm_dynamics_are_randomized_per_world_and_the_critic_sees_the_draws():
     """Friction, damping and armature reach the solver per world (MuJoCo-Warp's per-world dof fields), the PD gains
     the actuator kernel; the critic's actuator_rand rows are the drawn scales."""

@@ -136,6 +136,8 @@ def test_env_config_errors_name_the_field():
     c = fresh(); c.rewards["ee_pos_tracking"].params = {"sigmaa": 0.1}; cases.append((c, r"env.rewards.ee_pos_tracking.params: \['sigmaa'\] not accepted by ee_pos_tracking\(env, sigma, command\)"))
     c = fresh(); c.observations["policy"].terms["joint_vel"].scale = None; cases.append((c, r"env.observations.policy.joint_vel.scale"))
     c = fresh(); c.init_state.yaw = -1.0; cases.append((c, r"env.init_state"))
+    c = fresh(); c.torch_compile_mode = "reduce_overhead"; cases.append((c, r"env.torch_compile_mode: expected 'default' or 'reduce-overhead', got 'reduce_overhead'"))
+    c = fresh(); c.torch_compile_mode, c.torch_compile_backend = "reduce-overhead", "aot_eager"; cases.append((c, r"env.torch_compile_mode: 'reduce-overhead' needs torch_compile_backend 'inductor', got 'aot_eager'"))
     c = fresh(); c.commands["swing"] = "swing"; cases.append((c, r"env.commands.swing: expected a CommandTermCfg"))
     c = fresh(); c.rewards["impact"] = RewardTermCfg(mdp.link_z_acc_l2, weight=-1.0, params={"body": ["x"]}); cases.append((c, r"env.rewards.impact.params: \['body'\]"))
     for cfg, msg in cases:

@@ -253,6 +253,9 @@ class EnvCfg:
     # torch.compile backend of those stages; the CPU tests trace with "aot_eager" (Dynamo + AOTAutograd, no code
     # generation: the same graph capture in seconds instead of minutes of Inductor compilation)
     torch_compile_backend: str = "inductor"
+    # Inductor's mode for those stages: "default" (fused kernels, each launched by the host) or "reduce-overhead"
+    # (the same kernels replayed as CUDA graphs, on CUDA only; envs/base/compile.py says why)
+    torch_compile_mode: str = "default"
 
     def __post_init__(self):
         self.validate()
@@ -271,6 +274,12 @@ class EnvCfg:
             raise ConfigError(f"env.episode_length_s: expected > control dt {self.sim.control_dt}, got {self.episode_length_s}")
         if self.torch_compile not in ("auto", "always", "never"):
             raise ConfigError(f"env.torch_compile: expected 'auto', 'always' or 'never', got {self.torch_compile!r}")
+        if self.torch_compile_mode not in ("default", "reduce-overhead"):
+            raise ConfigError(f"env.torch_compile_mode: expected 'default' or 'reduce-overhead', got "
+                              f"{self.torch_compile_mode!r}")
+        if self.torch_compile_mode != "default" and self.torch_compile_backend != "inductor":
+            raise ConfigError(f"env.torch_compile_mode: {self.torch_compile_mode!r} needs torch_compile_backend "
+                              f"'inductor', got {self.torch_compile_backend!r}")
         if not (isinstance(self.log_interval, int) and self.log_interval >= 1):
             raise ConfigError(f"env.log_interval: expected an integer >= 1 (steps), got {self.log_interval!r}")
         if not (self.divergence_joint_vel > 0 and self.divergence_base_vel > 0):

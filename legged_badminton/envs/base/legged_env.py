@@ -29,6 +29,7 @@ import newton
 from legged_badminton.actuators import ActuatorModel
 from legged_badminton.envs.base import domain_rand, mdp
 from legged_badminton.envs.base.commands import CommandManager
+from legged_badminton.envs.base.compile import compile_stages, mark_static
 from legged_badminton.envs.base.config import EnvCfg
 from legged_badminton.envs.base.robot import as_slice, bodies_matching, load_robot
 from legged_badminton.envs.base.scene import build_worlds, grid_origins, terrain_size
@@ -214,14 +215,10 @@ class LeggedEnv:
         # the stages trace under torch.compile: no host reads, no index lists, random numbers from the block
         self.torch_compiled = mode == "always" or (mode == "auto" and torch.device(self.device).type == "cuda")
         stages = (self._pre_physics, self._post_physics, self._after_reset)
+        self.cuda_graphs = (self.torch_compiled and self.cfg.torch_compile_mode == "reduce-overhead"
+                            and torch.device(self.device).type == "cuda")
         if self.torch_compiled:
-            # static shapes; the push flag is the only Python value the stages branch on (two graphs). Dynamo keeps
-            # its graphs per code object, shared by every env of the process: each env size adds two, and past the
-            # default limit (8) the stage would silently run eagerly (a size sweep in one process)
-            import torch._dynamo as dynamo
-
-            dynamo.config.recompile_limit = max(dynamo.config.recompile_limit, 64)
-            stages = tuple(torch.compile(f, dynamic=False, backend=self.cfg.torch_compile_backend) for f in stages)
+            stages = compile_stages(stages, self.cfg.torch_compile_backend, self.cfg.torch_compile_mode)
         self._stage_pre, self._stage_post_physics, self._stage_after_reset = stages
 
     @contextlib.contextmanager
@@ -262,6 +259,10 @@ class LeggedEnv:
         # No host read in here (except every ``log_interval`` steps): the CPU queues the torch work while the GPU
         # still runs the physics graph. Resets are therefore masked over all envs, never index lists. The torch
         # stages are compiled on CUDA (``EnvCfg.torch_compile``): fused, they launch a few kernels instead of ~1000.
+        if self.cuda_graphs:  # the previous step's graph outputs may be overwritten from here on (copies went out)
+            if self.common_step_counter < 3:  # before the stages' first compiled calls, and after the lazy buffers
+                mark_static(self, self.device)
+            torch.compiler.cudagraph_mark_step_begin()
         self._stage_pre(actions)
         self.step_physics()
         self.common_step_counter += 1
@@ -269,15 +270,18 @@ class LeggedEnv:
         self.stats.add(stats)
         self._reset_warp(done)
         obs, _ = self._run_stage("after", self._stage_after_reset, done)
+        if self.cuda_graphs:  # graph memory: the next replay rewrites it, while the runner still holds these
+            obs = {k: v.clone() for k, v in obs.items()}
         self.obs_buf = TensorDict(obs, batch_size=[self.num_envs], device=self.device)
         self.extras = {"time_outs": self.time_out_buf.clone()}
         if self.constraint_manager is not None:
-            self.extras["costs"] = self.costs
+            self.extras["costs"] = self.costs.clone() if self.cuda_graphs else self.costs
         if self.common_step_counter % self.cfg.log_interval == 0:
             episode = self.stats.emit()
             if episode:
                 self.extras["episode"] = episode
-        return self.obs_buf, self.rew_buf, done.clone(), self.extras
+        rew = self.rew_buf.clone() if self.cuda_graphs else self.rew_buf
+        return self.obs_buf, rew, done.clone(), self.extras
 
     def _run_stage(self, name: str, stage, *args):
         """Run a torch stage with its block of random numbers. The first call learns the block's width eagerly (its
