@@ -1,5 +1,5 @@
 """Plot training curves from a run's TensorBoard events: reward, swing error and success (Level I from the true
-target, Level II with the perception error), falls, for constrained runs the arm-current violations and kappa,
+target, Level II with the perception error), the racket's velocity error, speed and face angle at T, falls, for constrained runs the arm-current violations and kappa,
 the action std and the KL-adaptive learning rate.
 
     python benchmarks/plot_training.py EVENTS_OR_RUN_DIR [MORE ...] --out docs/anymal_badminton_training.png \
@@ -30,6 +30,9 @@ PANELS = [("Train/mean_reward", "mean episode reward"),
           ("Swing/position_error", "sweet-spot error at T [m]"),
           ("Swing/success_rate", "success, Level I (< 0.1 m)"),
           ("Swing/success_rate_perceived", "success, Level II (+ perception error)"),
+          ("Swing/velocity_error", "racket velocity error at T [m/s]"),
+          ("Swing/racket_speed", "racket speed at T [m/s]"),
+          ("Swing/normal_angle_deg", "racket-face angle error at T [deg]"),
           ("Episode_Termination/terminated", "falls (share of ended episodes)"),
           ("Constraint/arm_current/violation_rate", "arm current > 8 A (share of steps)"),
           ("Loss/arm_current/kappa", "kappa (arm current)"),
