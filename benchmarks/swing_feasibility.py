@@ -1,0 +1,701 @@
+"""Can the simulated ANYmal-D + DynaArm swing its racket fast? Open-loop arm joint-target profiles on anymal_badminton.
+
+    python benchmarks/swing_feasibility.py [--num_envs 16] [--profiles bang|single|none] [--search cma|random|none]
+                                           [--generations 20] [--json OUT.json] [--traces]
+
+The task's env (CPU by default) with the training randomization off (``play_env_cfg``: no observation noise, no
+domain randomization, no pushes), no reset noise, the robot at the court centre facing the net. The legs hold their
+default pose (action 0); the arm follows one open-loop profile of joint targets per env, through the env's own
+action path (``target = default + action_scale * action``, the project's actuator model: PD with the DC-motor
+torque-speed law, 40 N m effort / 80 N m saturation / 17 rad/s for the DynaArm, the 1:1 belt to the elbow, the
+battery-current model). A profile is
+
+    wind-up  ``windup`` steps: the targets ramp (smoothstep) from the default pose to the start pose
+    hold     ``hold`` steps at the start pose (the arm settles)
+    strike   ``strike`` steps: joint j's target moves from start_j to target_j after delay_j steps, in one step or
+             linearly over ramp_j + 1 steps (a moving target keeps the PD's lead on a fast joint)
+
+Targets beyond a joint's limit are allowed (the env clamps actions at +-100, i.e. +-50 rad of target): a target
+``OVERSHOOT`` rad past the hard limit keeps the PD torque saturated over the whole range ("bang-bang"); a target at
+the soft limit ("in range") is what a policy aiming at a pose commands.
+
+Per profile and control step: the sweet-spot speed (world frame, the swing command's ``env.ee_vel_w``; and relative
+to the base), the arm joint and motor speeds against the 17 rad/s limit, the joint and motor torques against the
+40 N m limit, which bound each motor sits on (effort limit, torque-speed law, or neither: PD-limited), the battery
+current (``env.arm_current``, the mean over the control step's substeps, what the N-P3O constraint reads) against
+8 A, the base angular speed. Reported per profile: the peak sweet-spot speed in the strike window, the peak reached
+while |I| has stayed <= 8 A since the start of the strike (``v_8A``; the wind-up's own peak current is reported
+beside it), the peak current and the time above 8 A.
+
+``--search cma`` (pycma) or ``random`` then optimizes a parametrized swing (start pose, target pose, per-joint
+delays and ramps: 24 numbers in a box) for the peak speed, once without and once with the 8 A limit (objective
+``v_8A``, less a penalty on a wind-up above 8 A).
+"""
+
+# no ``from __future__ import annotations``: the tests load this file outside sys.modules (conftest.load_benchmark),
+# where dataclasses cannot resolve string annotations
+import dataclasses
+import datetime
+import json
+import math
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from legged_badminton.utils.cli import Parser, add_flag, finite_float, int_in  # noqa: E402
+
+ARM_JOINTS = ("SH_ROT", "SH_FLE", "EL_FLE", "FA_ROT", "WRIST_1", "WRIST_2")
+OVERSHOOT = 3.0  # rad past the hard limit: kp e >= effort + kd * 17 rad/s on every arm joint (e >= 1.9 / 1.6 / 2.8)
+MAX_DELAY = 15  # control steps, the search's per-joint delay range
+MAX_RAMP = 30  # control steps, the search's per-joint ramp range
+WINDUP, HOLD, STRIKE = 80, 20, 50  # control steps (0.01 s)
+CURRENT_LIMIT = 8.0  # A, the fuse (tasks/anymal_badminton.py)
+BIND_TOL = 0.5  # N m: a motor torque within this of a bound sits on it
+# the nominal commanded direction: toward the opponent's court (+x: the robot starts facing the net, yaw 0) at the
+# middle of the task's elevation range (10-40 deg)
+FORWARD = np.array([math.cos(math.radians(25.0)), 0.0, math.sin(math.radians(25.0))])
+# search objectives: the metric, and whether the wind-up's current is penalized (the current-limited ones)
+MODES = {"free": ("peak_speed", False), "vlim": ("speed_vlim", False), "8A": ("speed_8A", True),
+         "limits": ("speed_limits", True), "limits_forward": ("forward_limits", True), "task": ("forward_task", True),
+         "free_forward": ("peak_forward", False), "vlim_forward": ("forward_vlim", False)}
+
+
+# ------------------------------------------------------------------------------------------------ the env
+def make_env(num_envs: int = 16, device: str = "cpu", seed: int = 0, pool: int = 16, task: str = "anymal_badminton"):
+    """The task's env with the training randomization off, no reset noise, the robot at the court centre."""
+    from legged_badminton.envs import get_task
+    from legged_badminton.envs.badminton.config import with_trajectory_pool
+    from legged_badminton.envs.base.config import InitStateCfg
+    from legged_badminton.envs.play_config import play_env_cfg
+
+    spec = get_task(task)
+    cfg = play_env_cfg(spec.env_cfg())
+    cfg.num_envs = num_envs
+    cfg.seed = seed
+    cfg.robot.reset_joint_pos_noise = 0.0
+    cfg.init_state = InitStateCfg(pos_xy=0.0, yaw=0.0)
+    with_trajectory_pool(cfg, pool)
+    cfg.validate()
+    return spec.env_class(cfg, device=device)
+
+
+@dataclasses.dataclass
+class ArmInfo:
+    """The arm's indices and limits, read from the env (robot's actuated-joint order)."""
+
+    index: list[int]
+    default: np.ndarray
+    scale: np.ndarray
+    lower: np.ndarray  # hard limits (the description's ranges)
+    upper: np.ndarray
+    soft_lower: np.ndarray
+    soft_upper: np.ndarray
+    effort: np.ndarray
+    saturation: np.ndarray
+    velocity: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+    swing_band: tuple[float, float]  # world height of the task's swing targets [m]
+
+    @classmethod
+    def of(cls, env) -> "ArmInfo":
+        idx = [env.joint_names.index(j) for j in ARM_JOINTS]
+        qd_index = np.asarray(env._qd_index)[idx]
+        r = env.actuators_resolved
+        sw = env.command("swing")
+        h = sw.cfg.rules.height_above_base
+        return cls(swing_band=(sw.base_height + h[0], sw.base_height + h[1]),
+                   index=idx, default=env.default_joint_pos_np[idx].copy(), scale=env.action_scale_np[idx].copy(),
+                   lower=env.model.joint_limit_lower.numpy()[qd_index].astype(float),
+                   upper=env.model.joint_limit_upper.numpy()[qd_index].astype(float),
+                   soft_lower=env.soft_limits_np[idx, 0].copy(), soft_upper=env.soft_limits_np[idx, 1].copy(),
+                   effort=r.tau_lim[idx].copy(), saturation=r.tau_sat[idx].copy(), velocity=r.omega_lim[idx].copy(),
+                   kp=r.kp[idx].copy(), kd=r.kd[idx].copy())
+
+
+@dataclasses.dataclass
+class Profile:
+    """Absolute arm joint targets (rad, ARM_JOINTS order): the wind-up pose, the strike targets, per-joint delays
+    (control steps into the strike) and ramps (0: a step; r: the target moves linearly over r + 1 steps)."""
+
+    name: str
+    start: np.ndarray
+    target: np.ndarray
+    delay: np.ndarray
+    family: str = ""
+    ramp: np.ndarray | None = None
+
+    def __post_init__(self):
+        self.start, self.target = np.asarray(self.start, dtype=float), np.asarray(self.target, dtype=float)
+        self.delay = np.asarray(self.delay, dtype=int)
+        self.ramp = np.zeros(len(ARM_JOINTS), dtype=int) if self.ramp is None else np.asarray(self.ramp, dtype=int)
+
+
+def _smoothstep(x: float) -> float:
+    x = min(max(x, 0.0), 1.0)
+    return x * x * (3 - 2 * x)
+
+
+def arm_targets(profiles: list[Profile], arm: ArmInfo, t: int, windup: int, hold: int) -> np.ndarray:
+    """(len(profiles), 6) absolute arm targets at control step ``t`` of the run."""
+    out = np.empty((len(profiles), len(ARM_JOINTS)))
+    for i, p in enumerate(profiles):
+        if t < windup:
+            out[i] = arm.default + _smoothstep((t + 1) / windup) * (p.start - arm.default)
+        elif t < windup + hold:
+            out[i] = p.start
+        else:
+            k = t - windup - hold
+            frac = np.clip((k - p.delay + 1) / (p.ramp + 1), 0.0, 1.0)
+            out[i] = p.start + frac * (p.target - p.start)
+    return out
+
+
+def _record(env, arm: ArmInfo) -> dict[str, np.ndarray]:
+    """This step's quantities of every env (host arrays)."""
+    a = arm.index
+    act = env.actuator
+    base_com = env.base_pos + _rotate(env.base_quat, env._body_com[:, env.base_body])
+    v_base_at_ee = env.base_lin_vel_w + torch.cross(env.base_ang_vel_w, env.ee_pos_w - base_com, dim=-1)
+    return {
+        "speed": torch.linalg.vector_norm(env.ee_vel_w, dim=-1),
+        "speed_rel_base": torch.linalg.vector_norm(env.ee_vel_w - v_base_at_ee, dim=-1),
+        "forward": env.ee_vel_w @ torch.as_tensor(FORWARD, dtype=torch.float32, device=env.device),
+        "ee_z": env.ee_pos_w[:, 2],
+        "ee_vel": env.ee_vel_w,
+        "ee_pos": env.ee_pos_w - env.base_pos,
+        "current": act.current,
+        "q": env.joint_pos[:, a],
+        "qd": env.joint_vel[:, a],
+        "omega_motor": act.omega_motor[:, a],
+        "tau_joint": act.tau_joint[:, a],
+        "tau_motor": act.tau_motor[:, a],
+        "target": act.target[:, a],
+        "base_ang_vel": torch.linalg.vector_norm(env.base_ang_vel_w, dim=-1),
+    }
+
+
+def _rotate(q, v):
+    from legged_badminton.utils.math import quat_rotate
+
+    return quat_rotate(q, v)
+
+
+def run_batch(env, arm: ArmInfo, profiles: list[Profile], windup: int = WINDUP, hold: int = HOLD,
+              strike: int = STRIKE) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Run up to ``env.num_envs`` profiles side by side from a reset; the spare envs hold the default pose.
+    Returns the per-step records (T, N, ...) and the first step each env was reset at (T: never)."""
+    n = env.num_envs
+    if len(profiles) > n:
+        raise ValueError(f"{len(profiles)} profiles for {n} envs")
+    hold_default = Profile("spare", arm.default, arm.default, np.zeros(6, dtype=int))
+    batch = list(profiles) + [hold_default] * (n - len(profiles))
+    env.reset()
+    total = windup + hold + strike
+    actions = torch.zeros(n, env.num_actions, device=env.device)
+    steps: dict[str, list] = {}
+    first_done = np.full(n, total)
+    with torch.no_grad():
+        for t in range(total):
+            tgt = arm_targets(batch, arm, t, windup, hold)
+            actions[:, arm.index] = torch.as_tensor((tgt - arm.default) / arm.scale, dtype=torch.float32,
+                                                    device=env.device)
+            _, _, done, _ = env.step(actions)
+            for k, v in _record(env, arm).items():
+                steps.setdefault(k, []).append(v.detach().cpu().numpy().copy())
+            d = done.cpu().numpy()
+            first_done = np.where(d & (first_done == total), t, first_done)
+    rec = {k: np.stack(v) for k, v in steps.items()}
+    return rec, first_done
+
+
+def _bound(omega, tau_sat, tau_lim, omega_lim):
+    hi = np.clip(tau_sat * (1.0 - omega / omega_lim), 0.0, tau_lim)
+    lo = np.clip(tau_sat * (-1.0 - omega / omega_lim), -tau_lim, 0.0)
+    return lo, hi
+
+
+def binding(tau_motor: np.ndarray, omega: np.ndarray, arm: ArmInfo) -> np.ndarray:
+    """(T, 6) per step and motor: 2 on the torque-speed law (a bound below the effort limit), 1 on the effort limit,
+    0 inside the bounds (PD-limited)."""
+    lo, hi = _bound(omega, arm.saturation, arm.effort, arm.velocity)
+    on_hi, on_lo = tau_motor >= hi - BIND_TOL, tau_motor <= lo + BIND_TOL
+    law = (on_hi & (hi < arm.effort - BIND_TOL)) | (on_lo & (lo > -arm.effort + BIND_TOL))
+    eff = (on_hi | on_lo) & ~law
+    return np.where(law, 2, np.where(eff, 1, 0))
+
+
+def _cum_ok(x: np.ndarray, limit) -> np.ndarray:
+    """Per step: ``x`` stayed <= ``limit`` at every step so far."""
+    return np.maximum.accumulate(x) <= limit
+
+
+def _peak(x: np.ndarray, ok: np.ndarray) -> tuple[float, int | None]:
+    if not ok.any():
+        return 0.0, None
+    k = int(np.argmax(np.where(ok, x, -np.inf)))
+    return float(x[k]), k
+
+
+def metrics(rec: dict[str, np.ndarray], i: int, first_done: int, arm: ArmInfo, dt: float, windup: int = WINDUP,
+            hold: int = HOLD, limit: float = CURRENT_LIMIT) -> dict:
+    """One env's metrics over the strike window. The limited peaks count the steps up to which every strike step
+    so far kept |I| <= ``limit`` (``_8A``), every arm joint and motor speed <= its velocity limit (``_vlim``), or
+    both (``_limits``); ``forward_task`` also needs the sweet spot in the task's swing-height band at that step."""
+    s0 = windup + hold
+    end = min(rec["speed"].shape[0], first_done)  # the steps before an automatic reset
+    if end <= s0:
+        return {"terminated": True, "valid": False}
+    w = slice(s0, end)
+    speed, fwd = rec["speed"][w, i], rec["forward"][w, i]
+    cur = np.abs(rec["current"][:end, i])
+    qd, om = rec["qd"][w, i], rec["omega_motor"][w, i]
+    tj, tm = rec["tau_joint"][w, i], rec["tau_motor"][w, i]
+    ok_i = _cum_ok(cur[s0:], limit)
+    ok_v = _cum_ok((np.maximum(np.abs(qd), np.abs(om)) / arm.velocity).max(1), 1.0)
+    ok = ok_i & ok_v
+    z = rec["ee_z"][w, i]
+    band = (z >= arm.swing_band[0]) & (z <= arm.swing_band[1])
+    k = int(np.argmax(speed))
+    out = {"valid": True, "terminated": bool(first_done < rec["speed"].shape[0]),
+           "peak_speed": float(speed[k]), "t_peak": (k + 1) * dt,
+           "peak_speed_rel_base": float(rec["speed_rel_base"][w, i].max()), "peak_forward": float(fwd.max())}
+    for tag, mask in (("8A", ok_i), ("vlim", ok_v), ("limits", ok)):
+        out[f"speed_{tag}"], kk = _peak(speed, mask)
+        out[f"forward_{tag}"], _ = _peak(fwd, mask)
+        out[f"t_peak_{tag}"] = None if kk is None else (kk + 1) * dt
+    out["forward_task"], k_task = _peak(fwd, ok & band)
+    _, k_lim = _peak(speed, ok)
+    over = np.abs(rec["current"][w, i]) > limit
+    runs, longest = 0, 0
+    for o in over:
+        runs = runs + 1 if o else 0
+        longest = max(longest, runs)
+    over_v = ~_cum_ok((np.maximum(np.abs(qd), np.abs(om)) / arm.velocity).max(1), 1.0)
+    bind = binding(tm[: k + 1], om[: k + 1], arm)
+    q_peak = rec["q"][s0 + k, i]
+    at_limit = (q_peak <= arm.lower + 0.03) | (q_peak >= arm.upper - 0.03)
+    after = slice(s0 + k + 1, min(end, s0 + k + 11))
+
+    def state_at(kk):
+        if kk is None:
+            return None
+        t = s0 + kk
+        b = binding(tm[: kk + 1], om[: kk + 1], arm)
+        return {"t": (kk + 1) * dt, "speed": float(speed[kk]), "forward": float(fwd[kk]),
+                "current": float(rec["current"][t, i]),
+                "q": rec["q"][t, i].tolist(), "qd": rec["qd"][t, i].tolist(), "ee_vel": rec["ee_vel"][t, i].tolist(),
+                "ee_pos": rec["ee_pos"][t, i].tolist(), "ee_z": float(rec["ee_z"][t, i]),
+                "share_on_speed_law": (b == 2).mean(0).tolist(), "share_on_effort_limit": (b == 1).mean(0).tolist()}
+
+    out.update({
+        "peak_current": float(np.abs(rec["current"][w, i]).max()),
+        "current_at_peak": float(rec["current"][s0 + k, i]),
+        "windup_peak_current": float(cur[:s0].max()),
+        "time_over_limit": float(over.sum() * dt),
+        "longest_over_limit": float(longest * dt),
+        "first_over_limit": (float((np.argmax(over) + 1) * dt) if over.any() else None),
+        "first_over_speed_limit": (float((np.argmax(over_v) + 1) * dt) if over_v.any() else None),
+        "post_peak_current": float(np.abs(rec["current"][after, i]).max()) if after.start < after.stop else None,
+        "peak_base_ang_vel": float(rec["base_ang_vel"][w, i].max()),
+        "joint_speed_max": np.abs(qd).max(0).tolist(),
+        "motor_speed_max": np.abs(om).max(0).tolist(),
+        "joint_torque_max": np.abs(tj).max(0).tolist(),
+        "motor_torque_max": np.abs(tm).max(0).tolist(),
+        "q_at_peak": q_peak.tolist(),
+        "qd_at_peak": rec["qd"][s0 + k, i].tolist(),
+        "ee_vel_at_peak": rec["ee_vel"][s0 + k, i].tolist(),
+        "ee_pos_at_peak": rec["ee_pos"][s0 + k, i].tolist(),
+        "joints_at_hard_limit_at_peak": [j for j, a in zip(ARM_JOINTS, at_limit) if a],
+        # share of the strike steps up to the peak each motor spent on the torque-speed law / effort limit
+        "share_on_speed_law": (bind == 2).mean(0).tolist(),
+        "share_on_effort_limit": (bind == 1).mean(0).tolist(),
+        "at_limits_peak": state_at(k_lim),
+        "at_task_peak": state_at(k_task),
+    })
+    return out
+
+
+def run_profiles(env, profiles: list[Profile], arm: ArmInfo | None = None, windup: int = WINDUP, hold: int = HOLD,
+                 strike: int = STRIKE, traces: bool = False, limit: float = CURRENT_LIMIT) -> list[dict]:
+    """Every profile's metrics (``profiles`` in batches of ``env.num_envs``); ``traces``: the per-step records too."""
+    arm = arm or ArmInfo.of(env)
+    out = []
+    for b in range(0, len(profiles), env.num_envs):
+        chunk = profiles[b:b + env.num_envs]
+        rec, first_done = run_batch(env, arm, chunk, windup, hold, strike)
+        for i, p in enumerate(chunk):
+            m = {"name": p.name, "family": p.family, "start": p.start.tolist(), "target": p.target.tolist(),
+                 "delay": p.delay.tolist(), "ramp": p.ramp.tolist()}
+            m.update(metrics(rec, i, int(first_done[i]), arm, env.dt, windup, hold, limit))
+            if traces:
+                m["trace"] = {k: v[:, i].tolist() for k, v in rec.items()}
+            out.append(m)
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ the profiles
+def _vec(arm: ArmInfo, **joints) -> np.ndarray:
+    v = arm.default.copy()
+    for j, x in joints.items():
+        v[ARM_JOINTS.index(j)] = x
+    return v
+
+
+def bang(arm: ArmInfo, signs: dict[str, int], windup: bool, overshoot: bool = True, family: str = "") -> Profile:
+    """A step of the joints in ``signs`` (+1 / -1) toward one end of their range: from the default pose or wound up
+    at the other end (soft limit); to ``OVERSHOOT`` past the hard limit or to the soft limit (``overshoot=False``)."""
+    start, target = {}, {}
+    for j, s in signs.items():
+        k = ARM_JOINTS.index(j)
+        if windup:
+            start[j] = arm.soft_lower[k] if s > 0 else arm.soft_upper[k]
+        if overshoot:
+            target[j] = arm.upper[k] + OVERSHOOT if s > 0 else arm.lower[k] - OVERSHOOT
+        else:
+            target[j] = arm.soft_upper[k] if s > 0 else arm.soft_lower[k]
+    name = " ".join(f"{j}{'+' if s > 0 else '-'}" for j, s in signs.items())
+    name += f" [{'windup' if windup else 'default'}, {'overshoot' if overshoot else 'in range'}]"
+    return Profile(name, _vec(arm, **start), _vec(arm, **target), np.zeros(6, dtype=int), family)
+
+
+def _sign_combos(joints: tuple[str, ...]):
+    for bits in range(2 ** len(joints)):
+        yield {j: (1 if bits >> n & 1 else -1) for n, j in enumerate(joints)}
+
+
+COMBOS = (("SH_FLE", "EL_FLE"), ("SH_FLE", "EL_FLE", "WRIST_1"), ("SH_ROT", "EL_FLE", "WRIST_1"),
+          ("SH_ROT", "SH_FLE", "EL_FLE", "WRIST_1"), ARM_JOINTS)
+
+
+def single_joint_profiles(arm: ArmInfo) -> list[Profile]:
+    out = [Profile("hold default", arm.default, arm.default, np.zeros(6, dtype=int), "hold")]
+    for j in ARM_JOINTS:
+        for s in (1, -1):
+            out.append(bang(arm, {j: s}, windup=False, family="single"))
+            out.append(bang(arm, {j: s}, windup=True, family="single"))
+            out.append(bang(arm, {j: s}, windup=True, overshoot=False, family="single in range"))
+    return out
+
+
+def combo_profiles(arm: ArmInfo) -> list[Profile]:
+    out = []
+    for joints in COMBOS:
+        fam = "+".join(joints) if joints != ARM_JOINTS else "all six"
+        for signs in _sign_combos(joints):
+            out.append(bang(arm, signs, windup=True, family=fam))
+            if len(joints) <= 3:  # the in-range version of the small combos
+                out.append(bang(arm, signs, windup=True, overshoot=False, family=fam + " in range"))
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ the search
+class SwingBox:
+    """A swing as 24 numbers in [0, 1]: start pose (soft-limit box), target (hard limits +- OVERSHOOT), delays,
+    ramps."""
+
+    def __init__(self, arm: ArmInfo):
+        self.arm = arm
+        self.s_lo, self.s_hi = arm.soft_lower, arm.soft_upper
+        self.t_lo, self.t_hi = arm.lower - OVERSHOOT, arm.upper + OVERSHOOT
+
+    def profile(self, x: np.ndarray, name: str, family: str) -> Profile:
+        x = np.clip(np.asarray(x, dtype=float), 0.0, 1.0)
+        start = self.s_lo + x[0:6] * (self.s_hi - self.s_lo)
+        target = self.t_lo + x[6:12] * (self.t_hi - self.t_lo)
+        delay = np.round(x[12:18] * MAX_DELAY).astype(int)
+        ramp = np.round(x[18:24] * MAX_RAMP).astype(int)
+        return Profile(name, start, target, delay, family, ramp)
+
+    def encode(self, p: Profile) -> np.ndarray:
+        x = np.concatenate([(p.start - self.s_lo) / (self.s_hi - self.s_lo),
+                            (p.target - self.t_lo) / (self.t_hi - self.t_lo), p.delay / MAX_DELAY, p.ramp / MAX_RAMP])
+        return np.clip(x, 0.0, 1.0)
+
+
+def _score(m: dict, mode: str, limit: float) -> float:
+    if not m.get("valid") or m.get("terminated"):
+        return 0.0
+    key, constrained = MODES[mode]
+    if not constrained:
+        return m[key]
+    return m[key] - 0.05 * max(0.0, m["windup_peak_current"] - limit)
+
+
+def search(env, arm: ArmInfo, method: str, mode: str, generations: int, seeds: list[Profile],
+           rng_seed: int = 0, strike: int = STRIKE, limit: float = CURRENT_LIMIT, log=print) -> dict:
+    """CMA-ES (pycma) or random search over :class:`SwingBox` maximizing the ``mode``'s metric (``MODES``: the peak
+    speed, or the forward component, with or without the 8 A limit). One generation is one batch of
+    ``env.num_envs`` swings. Returns the best profile's metrics and the history."""
+    box, n = SwingBox(arm), env.num_envs
+    label = mode
+    best, history = None, []
+    rng = np.random.default_rng(rng_seed)
+    x0 = np.clip(box.encode(seeds[0]), 0.02, 0.98) if seeds else np.full(24, 0.5)
+
+    def evaluate(xs, g):
+        nonlocal best
+        profs = [box.profile(x, f"search {label} g{g} #{i}", f"search {method} {label}") for i, x in enumerate(xs)]
+        ms = run_profiles(env, profs, arm, strike=strike, limit=limit)
+        scores = [_score(m, mode, limit) for m in ms]
+        for m, s in zip(ms, scores):
+            if best is None or s > best[0]:
+                best = (s, m)
+        history.append({"generation": g, "best": float(max(scores)), "mean": float(np.mean(scores)),
+                        "best_so_far": float(best[0])})
+        log(f"  search {method} {label} generation {g}: best {max(scores):.2f}, so far {best[0]:.2f} m/s", flush=True)
+        return scores
+
+    if method == "cma":
+        import cma
+
+        es = cma.CMAEvolutionStrategy(x0, 0.25, {"bounds": [0.0, 1.0], "popsize": n, "seed": rng_seed + 1,
+                                                 "verbose": -9})
+        # the seeds (the best hand-made profiles) are the first generation's first members
+        for g in range(generations):
+            xs = es.ask()
+            if g == 0:
+                for k, p in enumerate(seeds[: n // 2]):
+                    xs[k] = box.encode(p)
+            scores = evaluate(xs, g)
+            es.tell(xs, [-s for s in scores])
+    elif method == "random":
+        for g in range(generations):
+            xs = [rng.uniform(0, 1, 24) for _ in range(n)]
+            if g == 0:
+                for k, p in enumerate(seeds[: n // 2]):
+                    xs[k] = box.encode(p)
+            evaluate(xs, g)
+    else:
+        raise ValueError(f"search method {method!r}")
+    s, m = best
+    m = dict(m, score=s)
+    key, constrained = MODES[mode]
+    m["name"] = f"best of search ({method}, {mode}: max {key})"
+    return {"method": method, "mode": mode, "objective": key, "constrained": constrained, "generations": generations,
+            "popsize": n, "best": m, "history": history}
+
+
+# ------------------------------------------------------------------------------------------------ kinematics
+def jacobian(env, arm: ArmInfo, q_arm: np.ndarray, eps: float = 1e-3) -> np.ndarray:
+    """(6, 3) d p_sweet_spot / d q_j [m/rad] of each arm joint at the arm pose ``q_arm`` (legs default, base at its
+    reset pose, by finite differences of the forward kinematics): row j is the sweet-spot velocity per rad/s of joint
+    j. Resets the env before and after."""
+    import newton
+
+    s = env.state_0
+    env.reset()
+    base_q = env.joint_q_all.clone()
+    cols = env.q_index[arm.index]
+
+    def site(q):
+        jq = base_q.clone()
+        jq[0, cols] = torch.as_tensor(q, dtype=jq.dtype, device=jq.device)
+        env.joint_q_all.copy_(jq)
+        env.joint_qd_all.zero_()
+        newton.eval_fk(env.model, s.joint_q, s.joint_qd, s)
+        return env.site_state("ee")[0][0].detach().cpu().numpy().astype(float)
+
+    p0 = site(np.asarray(q_arm, dtype=float))
+    rows = []
+    for k in range(len(ARM_JOINTS)):
+        dq = np.zeros(len(ARM_JOINTS))
+        dq[k] = eps
+        rows.append((site(q_arm + dq) - p0) / eps)
+    env.reset()
+    return np.array(rows)
+
+
+# ------------------------------------------------------------------------------------------------ output
+def _profile_of(m: dict) -> Profile:
+    return Profile(m["name"], m["start"], m["target"], m["delay"], m.get("family", ""), m.get("ramp"))
+
+
+def _fmt(v, f="{:.2f}"):
+    return "-" if v is None else f.format(v)
+
+
+def table(rows: list[dict]) -> str:
+    head = ("| profile | peak v [m/s] | t peak [s] | v, joints <= 17 rad/s | v, abs(I) <= 8 A | v, both limits "
+            "| forward v, both limits | forward v, both + swing height | peak abs(I) [A] | wind-up abs(I) [A] "
+            "| > 8 A [s] | longest > 8 A [s] | max joint speed [rad/s] (joint) | max motor torque [N m] (joint) "
+            "| max base ang. vel [rad/s] |")
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for m in rows:
+        if not m.get("valid"):
+            lines.append(f"| {m['name']} | terminated before the strike |" + " |" * 13)
+            continue
+        js = int(np.argmax(m["joint_speed_max"]))
+        jt = int(np.argmax(m["motor_torque_max"]))
+        lines.append(
+            f"| {m['name']}{' (fell)' if m['terminated'] else ''} | {m['peak_speed']:.2f} | {m['t_peak']:.2f} "
+            f"| {m['speed_vlim']:.2f} | {m['speed_8A']:.2f} | {m['speed_limits']:.2f} | {m['forward_limits']:.2f} "
+            f"| {m['forward_task']:.2f} | {m['peak_current']:.1f} | {m['windup_peak_current']:.1f} "
+            f"| {m['time_over_limit']:.2f} | {m['longest_over_limit']:.2f} "
+            f"| {m['joint_speed_max'][js]:.1f} ({ARM_JOINTS[js]}) | {m['motor_torque_max'][jt]:.1f} ({ARM_JOINTS[jt]}) "
+            f"| {m['peak_base_ang_vel']:.2f} |")
+    return "\n".join(lines)
+
+
+def _v(v, p=1):
+    return "[" + ", ".join(f"{x:.{p}f}" for x in v) + "]"
+
+
+def detail(m: dict) -> str:
+    f = _v
+    lines = [
+        f"{m['name']}: peak {m['peak_speed']:.2f} m/s at {m['t_peak']:.2f} s; joints <= 17 rad/s "
+        f"{m['speed_vlim']:.2f}, "
+        f"|I| <= 8 A {m['speed_8A']:.2f}, both {m['speed_limits']:.2f} m/s; forward component: peak "
+        f"{m['peak_forward']:.2f}, both limits {m['forward_limits']:.2f}, both + swing height "
+        f"{m['forward_task']:.2f} m/s",
+        f"  start {f(m['start'], 2)} target {f(m['target'], 2)} delay {m['delay']} ramp {m['ramp']}",
+        f"  at the peak: q {f(m['q_at_peak'], 2)}, qd {f(m['qd_at_peak'])}, sweet spot from the base "
+        f"{f(m['ee_pos_at_peak'], 2)} m, velocity {f(m['ee_vel_at_peak'])} m/s",
+        f"  max |qd| {f(m['joint_speed_max'])}, max |motor speed| {f(m['motor_speed_max'])} (limit 17); first above "
+        f"at {_fmt(m['first_over_speed_limit'])} s",
+        f"  max |joint tau| {f(m['joint_torque_max'])}, max |motor tau| {f(m['motor_torque_max'])} (limit 40)",
+        f"  share of the steps to the peak on the torque-speed law {f(m['share_on_speed_law'], 2)}, on the effort "
+        f"limit {f(m['share_on_effort_limit'], 2)}",
+        f"  |I| peak {m['peak_current']:.1f} A, at the peak {m['current_at_peak']:.1f} A, wind-up peak "
+        f"{m['windup_peak_current']:.1f} A, first > 8 A at {_fmt(m['first_over_limit'])} s, in the 0.1 s after the "
+        f"peak up to {_fmt(m['post_peak_current'], '{:.1f}')} A; at hard position limits at the peak: "
+        f"{m['joints_at_hard_limit_at_peak']}",
+    ]
+    for what, a in (("within both limits", m.get("at_limits_peak")),
+                    ("forward, within both limits, at the swing height", m.get("at_task_peak"))):
+        if a is None:
+            continue
+        lines.append(f"  at the peak {what} ({a['t']:.2f} s, {a['speed']:.2f} m/s, forward "
+                     f"{a['forward']:.2f}, I {a['current']:.1f} A, sweet spot height {a['ee_z']:.2f} m): "
+                     f"q {f(a['q'], 2)}, qd {f(a['qd'])};"
+                     f" on the torque-speed law {f(a['share_on_speed_law'], 2)}, on the effort limit "
+                     f"{f(a['share_on_effort_limit'], 2)}")
+        if "contribution" in a:
+            lines.append(f"    lever arms [m/rad] {f(a['lever_arms'], 2)}; each joint's share of the sweet-spot speed "
+                         f"(J_j qd_j along v, base at rest) {f(a['contribution'], 2)} m/s")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    p = Parser(description=__doc__)
+    add_flag(p, "--task", default="anymal_badminton")
+    add_flag(p, "--num_envs", type=int_in(1), default=16, help="profiles run side by side (the search's population)")
+    add_flag(p, "--profiles", choices=("bang", "single", "none"), default="bang",
+             help="hand-made profiles: single-joint and combination bang-bang steps (bang), single-joint only, none")
+    add_flag(p, "--search", choices=("cma", "random", "none"), default="cma")
+    add_flag(p, "--generations", type=int_in(1), default=30, help="search generations, each mode")
+    add_flag(p, "--modes", default="vlim,limits,limits_forward,task",
+             help=f"comma-separated search objectives, of {list(MODES)}: free (peak |v|), vlim (every arm joint and "
+                  f"motor <= its velocity limit since the strike began), 8A (|I| <= the current limit since the "
+                  f"strike began), limits (both), *_forward (v along the nominal command direction, +x elevated "
+                  f"25 deg), task (forward, both limits, the sweet spot in the task's swing-height band)")
+    add_flag(p, "--strike", type=int_in(5), default=STRIKE, help="control steps of the strike window")
+    add_flag(p, "--current_limit", type=finite_float(0.0), default=CURRENT_LIMIT)
+    add_flag(p, "--device", default="cpu")
+    add_flag(p, "--seed", type=int_in(0), default=0)
+    add_flag(p, "--json", help="write results here")
+    add_flag(p, "--traces", action="store_true", help="per-step traces of the best profiles in the JSON")
+    add_flag(p, "--verbose", action="store_true", help="Warp's per-module load lines")
+    args = p.parse_args(argv)
+    modes = [m for m in args.modes.split(",") if m]
+    if not modes or any(m not in MODES for m in modes):
+        p.error(f"--modes: expected a comma-separated list of {list(MODES)}, got {args.modes!r}")
+    strike, limit = args.strike, args.current_limit
+    from legged_badminton.utils.progress import configure_warp_output
+
+    configure_warp_output(args.verbose)
+    t0 = time.time()
+    env = make_env(args.num_envs, args.device, args.seed, task=args.task)
+    arm = ArmInfo.of(env)
+    print(f"{args.task}: {args.num_envs} envs on {args.device}, built in {time.time() - t0:.1f} s; control dt "
+          f"{env.dt} s, arm kp {arm.kp.tolist()}, kd {arm.kd.tolist()}, effort {arm.effort.tolist()} N m, "
+          f"saturation {arm.saturation.tolist()} N m, velocity limit {arm.velocity.tolist()} rad/s, action scale "
+          f"{arm.scale.tolist()}, swing-height band {arm.swing_band} m", flush=True)
+    levers = np.linalg.norm(jacobian(env, arm, arm.default), axis=1).tolist()
+    print("lever arm of each joint at the default pose [m/rad]: "
+          + ", ".join(f"{j} {x:.2f}" for j, x in zip(ARM_JOINTS, levers)), flush=True)
+    out = {"task": args.task, "device": args.device, "machine": f"{platform.processor() or platform.machine()}, "
+           f"{os.cpu_count()} cores", "date": datetime.datetime.now(datetime.timezone.utc).isoformat(),
+           "windup_steps": WINDUP, "hold_steps": HOLD, "strike_steps": strike, "dt": env.dt,
+           "current_limit": limit, "overshoot_rad": OVERSHOOT, "forward_direction": FORWARD.tolist(),
+           "arm": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in dataclasses.asdict(arm).items()},
+           "joints": list(ARM_JOINTS), "lever_arms_default": levers}
+    profiles = []
+    if args.profiles in ("bang", "single"):
+        profiles += single_joint_profiles(arm)
+    if args.profiles == "bang":
+        profiles += combo_profiles(arm)
+    rows = []
+    if profiles:
+        t = time.time()
+        rows = run_profiles(env, profiles, arm, strike=strike, limit=limit)
+        print(f"{len(profiles)} profiles in {time.time() - t:.0f} s", flush=True)
+    out["profiles"] = rows
+    searches = []
+    valid = [m for m in rows if m.get("valid") and not m["terminated"]]
+    if args.search != "none":
+        for mode in modes:
+            key, _ = MODES[mode]
+            seeds = [_profile_of(m) for m in sorted(valid, key=lambda m, key=key: -m[key])[: args.num_envs // 2]]
+            t = time.time()
+            res = search(env, arm, args.search, mode, args.generations, seeds, args.seed, strike, limit)
+            print(f"search ({mode}): {time.time() - t:.0f} s", flush=True)
+            searches.append(res)
+    out["search"] = searches
+    # the best of each kind, with their kinematics (and traces)
+    bests = [s["best"] for s in searches]
+    for key in ("peak_speed", "speed_limits", "forward_limits", "forward_task"):
+        if valid:
+            b = max(valid, key=lambda m, key=key: m[key])
+            if all(b is not x for x in bests):
+                bests.append(b)
+    for m in bests:
+        for a in (m.get("at_limits_peak"), m.get("at_task_peak")):
+            if a is not None:
+                jac = jacobian(env, arm, np.array(a["q"]))
+                v = np.array(a["ee_vel"])
+                a["lever_arms"] = np.linalg.norm(jac, axis=1).tolist()
+                a["contribution"] = ((jac @ (v / max(np.linalg.norm(v), 1e-9))) * np.array(a["qd"])).tolist()
+    if args.traces and bests:
+        again = run_profiles(env, [_profile_of(m) for m in bests], arm, strike=strike, traces=True, limit=limit)
+        out["traces"] = {m["name"]: m["trace"] for m in again}
+    env.close()
+    # the printout: per family the best, then every profile
+    fams: dict[str, list] = {}
+    for m in valid:
+        fams.setdefault(m["family"], []).append(m)
+    seen, uniq = set(), []
+    for key in ("peak_speed", "speed_limits", "forward_task"):
+        for v in fams.values():
+            b = max(v, key=lambda m, key=key: m[key])
+            if id(b) not in seen:
+                seen.add(id(b))
+                uniq.append(b)
+    uniq.sort(key=lambda m: list(fams).index(m["family"]))
+    print("\nbest per family (by peak speed, by speed within both limits, by forward speed within both limits at "
+          "the swing height):\n")
+    print(table(uniq))
+    if searches:
+        print("\nthe searches' best:\n")
+        print(table([s["best"] for s in searches]))
+    print("\nall profiles:\n")
+    print(table(rows))
+    print()
+    for m in bests:
+        print(detail(m))
+    out["wall_s"] = time.time() - t0
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=1, default=float))
+    return out
+
+
+if __name__ == "__main__":
+    main()
