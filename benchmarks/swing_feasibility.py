@@ -1,7 +1,8 @@
 """Can the simulated ANYmal-D + DynaArm swing its racket fast? Open-loop arm joint-target profiles on anymal_badminton.
 
     python benchmarks/swing_feasibility.py [--num_envs 16] [--profiles bang|single|none] [--search cma|random|none]
-                                           [--generations 20] [--json OUT.json] [--traces]
+                                           [--generations 30] [--modes vlim,limits,limits_forward,task]
+                                           [--arm_velocity_limit W] [--motor_constant K] [--json OUT.json] [--traces]
 
 The task's env (CPU by default) with the training randomization off (``play_env_cfg``: no observation noise, no
 domain randomization, no pushes), no reset noise, the robot at the court centre facing the net. The legs hold their
@@ -20,16 +21,21 @@ Targets beyond a joint's limit are allowed (the env clamps actions at +-100, i.e
 the soft limit ("in range") is what a policy aiming at a pose commands.
 
 Per profile and control step: the sweet-spot speed (world frame, the swing command's ``env.ee_vel_w``; and relative
-to the base), the arm joint and motor speeds against the 17 rad/s limit, the joint and motor torques against the
-40 N m limit, which bound each motor sits on (effort limit, torque-speed law, or neither: PD-limited), the battery
-current (``env.arm_current``, the mean over the control step's substeps, what the N-P3O constraint reads) against
-8 A, the base angular speed. Reported per profile: the peak sweet-spot speed in the strike window, the peak reached
-while |I| has stayed <= 8 A since the start of the strike (``v_8A``; the wind-up's own peak current is reported
-beside it), the peak current and the time above 8 A.
+to the base), its component along the nominal command direction (``FORWARD``), the arm joint and motor speeds
+against the velocity limit, the joint and motor torques, which bound each motor sits on (effort limit, torque-speed
+law, or neither: PD-limited), the battery current (``env.arm_current``, the mean over the control step's substeps,
+what the N-P3O constraint reads) against 8 A, the base angular speed. The torque-speed law stops a motor *driving*
+past its velocity limit, but the arm's dynamics can still carry a joint past it (a joint whipped by the others), so
+the joint-speed limit is checked as the current is. Reported per profile: the peak sweet-spot speed in the strike
+window and the peaks reached while, since the strike began, every arm joint and motor stayed within its velocity
+limit (``vlim``), |I| stayed <= 8 A (``8A``), or both (``limits``); the forward component within both limits, also
+with the sweet spot in the task's swing-height band (``task``); the peak current, the wind-up's peak current, the
+time above 8 A and its longest stretch.
 
 ``--search cma`` (pycma) or ``random`` then optimizes a parametrized swing (start pose, target pose, per-joint
-delays and ramps: 24 numbers in a box) for the peak speed, once without and once with the 8 A limit (objective
-``v_8A``, less a penalty on a wind-up above 8 A).
+delays and ramps: 24 numbers in a box) for each objective of ``--modes`` (``MODES``; the current-limited ones less
+a penalty on a wind-up above 8 A). ``--arm_velocity_limit`` / ``--motor_constant`` are what-ifs on the arm's
+figures (e.g. the current Duatic description's 4 rad/s; the UNVERIFIED K_m).
 """
 
 # no ``from __future__ import annotations``: the tests load this file outside sys.modules (conftest.load_benchmark),
@@ -58,6 +64,9 @@ MAX_RAMP = 30  # control steps, the search's per-joint ramp range
 WINDUP, HOLD, STRIKE = 80, 20, 50  # control steps (0.01 s)
 CURRENT_LIMIT = 8.0  # A, the fuse (tasks/anymal_badminton.py)
 BIND_TOL = 0.5  # N m: a motor torque within this of a bound sits on it
+REGULATE_CURRENT = 7.0  # A, the feedback swings' current setpoint (below the 8 A limit: it acts a step late)
+U0 = 0.6  # the feedback swings' first torque scale
+VEL_GUARD = 0.97  # a feedback swing stops driving a motor past this share of its velocity limit
 # the nominal commanded direction: toward the opponent's court (+x: the robot starts facing the net, yaw 0) at the
 # middle of the task's elevation range (10-40 deg)
 FORWARD = np.array([math.cos(math.radians(25.0)), 0.0, math.sin(math.radians(25.0))])
@@ -68,9 +77,13 @@ MODES = {"free": ("peak_speed", False), "vlim": ("speed_vlim", False), "8A": ("s
 
 
 # ------------------------------------------------------------------------------------------------ the env
-def make_env(num_envs: int = 16, device: str = "cpu", seed: int = 0, pool: int = 16, task: str = "anymal_badminton"):
-    """The task's env with the training randomization off, no reset noise, the robot at the court centre."""
+def make_env(num_envs: int = 16, device: str = "cpu", seed: int = 0, pool: int = 16, task: str = "anymal_badminton",
+             velocity_limit: float | None = None, motor_constant: float | None = None):
+    """The task's env with the training randomization off, no reset noise, the robot at the court centre.
+    ``velocity_limit`` [rad/s] / ``motor_constant`` [N m / sqrt(W)]: override the arm's (a what-if; None: the
+    project's figures)."""
     from legged_badminton.envs import get_task
+    from legged_badminton.robots.anymal_d_dynaarm import ARM_GROUP
     from legged_badminton.envs.badminton.config import with_trajectory_pool
     from legged_badminton.envs.base.config import InitStateCfg
     from legged_badminton.envs.play_config import play_env_cfg
@@ -81,6 +94,12 @@ def make_env(num_envs: int = 16, device: str = "cpu", seed: int = 0, pool: int =
     cfg.seed = seed
     cfg.robot.reset_joint_pos_noise = 0.0
     cfg.init_state = InitStateCfg(pos_xy=0.0, yaw=0.0)
+    group = cfg.robot.actuators[ARM_GROUP]
+    if velocity_limit is not None:
+        group = dataclasses.replace(group, velocity_limit=velocity_limit)
+    if motor_constant is not None:
+        group = dataclasses.replace(group, current=dataclasses.replace(group.current, motor_constant=motor_constant))
+    cfg.robot.actuators[ARM_GROUP] = group
     with_trajectory_pool(cfg, pool)
     cfg.validate()
     return spec.env_class(cfg, device=device)
@@ -103,6 +122,7 @@ class ArmInfo:
     kp: np.ndarray
     kd: np.ndarray
     swing_band: tuple[float, float]  # world height of the task's swing targets [m]
+    belt: tuple[int, int, float] | None  # (driven, driver, ratio) among ARM_JOINTS: the driven motor is on q_n + r q_d
 
     @classmethod
     def of(cls, env) -> "ArmInfo":
@@ -111,7 +131,11 @@ class ArmInfo:
         r = env.actuators_resolved
         sw = env.command("swing")
         h = sw.cfg.rules.height_above_base
-        return cls(swing_band=(sw.base_height + h[0], sw.base_height + h[1]),
+        belt = None
+        for a, i in enumerate(idx):
+            if r.belt_driver[i] >= 0:
+                belt = (a, idx.index(int(r.belt_driver[i])), float(r.belt_ratio[i]))
+        return cls(swing_band=(sw.base_height + h[0], sw.base_height + h[1]), belt=belt,
                    index=idx, default=env.default_joint_pos_np[idx].copy(), scale=env.action_scale_np[idx].copy(),
                    lower=env.model.joint_limit_lower.numpy()[qd_index].astype(float),
                    upper=env.model.joint_limit_upper.numpy()[qd_index].astype(float),
@@ -131,11 +155,16 @@ class Profile:
     delay: np.ndarray
     family: str = ""
     ramp: np.ndarray | None = None
+    # a feedback swing instead of open-loop targets: each motor's torque as a share of its effort limit (sign: the
+    # direction; 0: that joint holds its start pose), scaled by the run's current regulator (``run_batch``)
+    torque: np.ndarray | None = None
 
     def __post_init__(self):
         self.start, self.target = np.asarray(self.start, dtype=float), np.asarray(self.target, dtype=float)
         self.delay = np.asarray(self.delay, dtype=int)
         self.ramp = np.zeros(len(ARM_JOINTS), dtype=int) if self.ramp is None else np.asarray(self.ramp, dtype=int)
+        if self.torque is not None:
+            self.torque = np.clip(np.asarray(self.torque, dtype=float), -1.0, 1.0)
 
 
 def _smoothstep(x: float) -> float:
@@ -156,6 +185,30 @@ def arm_targets(profiles: list[Profile], arm: ArmInfo, t: int, windup: int, hold
             frac = np.clip((k - p.delay + 1) / (p.ramp + 1), 0.0, 1.0)
             out[i] = p.start + frac * (p.target - p.start)
     return out
+
+
+def regulated_targets(p: Profile, arm: ArmInfo, k: int, q: np.ndarray, qd: np.ndarray, u: float) -> np.ndarray:
+    """Joint targets that make the PD (``tau = kp (q* - q) - kd qd``, motor space) produce the motor torques of a
+    feedback swing at strike step ``k`` from the state now (``q``, ``qd``: what a policy observes): past its delay
+    each driving joint gets ``torque_j * u * effort_j``, except toward a speed past ``VEL_GUARD`` of its limit; the
+    others hold the start pose (a PD hold computed here, clipped to the effort limit)."""
+    om, q_m, start_m = qd.copy(), q.copy(), p.start.copy()
+    if arm.belt is not None:
+        n, d, r = arm.belt
+        om[n] += r * qd[d]
+        q_m[n] += r * q[d]
+        start_m[n] += r * p.start[d]
+    drive = (p.torque != 0.0) & (k >= p.delay)
+    tau = p.torque * u * arm.effort
+    tau = np.where(drive & (np.sign(tau) == np.sign(om)) & (np.abs(om) > VEL_GUARD * arm.velocity), 0.0, tau)
+    hold = np.clip(arm.kp * (start_m - q_m) - arm.kd * om, -arm.effort, arm.effort)
+    tau = np.where(drive, tau, hold)
+    e_m = (tau + arm.kd * om) / arm.kp  # the motor-space position error that gives tau
+    tgt = q + e_m
+    if arm.belt is not None:  # the driven motor's error is e_n + r e_d
+        n, d, r = arm.belt
+        tgt[n] = q[n] + e_m[n] - r * e_m[d]
+    return tgt
 
 
 def _record(env, arm: ArmInfo) -> dict[str, np.ndarray]:
@@ -189,8 +242,10 @@ def _rotate(q, v):
 
 
 def run_batch(env, arm: ArmInfo, profiles: list[Profile], windup: int = WINDUP, hold: int = HOLD,
-              strike: int = STRIKE) -> tuple[dict[str, np.ndarray], np.ndarray]:
+              strike: int = STRIKE, regulate: float = REGULATE_CURRENT) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Run up to ``env.num_envs`` profiles side by side from a reset; the spare envs hold the default pose.
+    A feedback swing (``Profile.torque``) scales its torques by ``u`` in [0, 1], set every step from the last step's
+    battery current toward ``regulate`` A (the constraint's quantity, seen one step late as a policy would).
     Returns the per-step records (T, N, ...) and the first step each env was reset at (T: never)."""
     n = env.num_envs
     if len(profiles) > n:
@@ -202,9 +257,21 @@ def run_batch(env, arm: ArmInfo, profiles: list[Profile], windup: int = WINDUP, 
     actions = torch.zeros(n, env.num_actions, device=env.device)
     steps: dict[str, list] = {}
     first_done = np.full(n, total)
+    u = np.full(n, U0)
     with torch.no_grad():
         for t in range(total):
             tgt = arm_targets(batch, arm, t, windup, hold)
+            k = t - windup - hold
+            if k >= 0 and any(p.torque is not None for p in batch):
+                q = env.joint_pos[:, arm.index].cpu().numpy().astype(float)
+                qd = env.joint_vel[:, arm.index].cpu().numpy().astype(float)
+                cur = np.abs(env.arm_current.cpu().numpy().astype(float))
+                if k > 0:  # the regulator: down at once in proportion, up gently
+                    ratio = regulate / np.maximum(cur, 1e-3)
+                    u = np.clip(np.where(ratio < 1.0, u * ratio, u * np.minimum(ratio, 2.0) ** 0.5), 0.0, 1.0)
+                for i, p in enumerate(batch):
+                    if p.torque is not None:
+                        tgt[i] = regulated_targets(p, arm, k, q[i], qd[i], u[i])
             actions[:, arm.index] = torch.as_tensor((tgt - arm.default) / arm.scale, dtype=torch.float32,
                                                     device=env.device)
             _, _, done, _ = env.step(actions)
@@ -248,7 +315,8 @@ def metrics(rec: dict[str, np.ndarray], i: int, first_done: int, arm: ArmInfo, d
             hold: int = HOLD, limit: float = CURRENT_LIMIT) -> dict:
     """One env's metrics over the strike window. The limited peaks count the steps up to which every strike step
     so far kept |I| <= ``limit`` (``_8A``), every arm joint and motor speed <= its velocity limit (``_vlim``), or
-    both (``_limits``); ``forward_task`` also needs the sweet spot in the task's swing-height band at that step."""
+    both (``_limits``); ``forward_task`` also needs the sweet spot in the task's swing-height band at that step.
+    A limited peak is 0 where no step qualifies."""
     s0 = windup + hold
     end = min(rec["speed"].shape[0], first_done)  # the steps before an automatic reset
     if end <= s0:
@@ -324,16 +392,18 @@ def metrics(rec: dict[str, np.ndarray], i: int, first_done: int, arm: ArmInfo, d
 
 
 def run_profiles(env, profiles: list[Profile], arm: ArmInfo | None = None, windup: int = WINDUP, hold: int = HOLD,
-                 strike: int = STRIKE, traces: bool = False, limit: float = CURRENT_LIMIT) -> list[dict]:
+                 strike: int = STRIKE, traces: bool = False, limit: float = CURRENT_LIMIT,
+                 regulate: float = REGULATE_CURRENT) -> list[dict]:
     """Every profile's metrics (``profiles`` in batches of ``env.num_envs``); ``traces``: the per-step records too."""
     arm = arm or ArmInfo.of(env)
     out = []
     for b in range(0, len(profiles), env.num_envs):
         chunk = profiles[b:b + env.num_envs]
-        rec, first_done = run_batch(env, arm, chunk, windup, hold, strike)
+        rec, first_done = run_batch(env, arm, chunk, windup, hold, strike, regulate)
         for i, p in enumerate(chunk):
             m = {"name": p.name, "family": p.family, "start": p.start.tolist(), "target": p.target.tolist(),
-                 "delay": p.delay.tolist(), "ramp": p.ramp.tolist()}
+                 "delay": p.delay.tolist(), "ramp": p.ramp.tolist(),
+                 "torque": None if p.torque is None else p.torque.tolist()}
             m.update(metrics(rec, i, int(first_done[i]), arm, env.dt, windup, hold, limit))
             if traces:
                 m["trace"] = {k: v[:, i].tolist() for k, v in rec.items()}
@@ -396,25 +466,59 @@ def combo_profiles(arm: ArmInfo) -> list[Profile]:
     return out
 
 
+def feedback(arm: ArmInfo, signs: dict[str, int], family: str = "") -> Profile:
+    """A feedback swing: the joints in ``signs`` wound up at one end of their range (soft limit), then driven at full
+    torque toward the other under the current regulator; the other joints hold the default pose."""
+    start, torque = {}, np.zeros(len(ARM_JOINTS))
+    for j, s in signs.items():
+        k = ARM_JOINTS.index(j)
+        start[j] = arm.soft_lower[k] if s > 0 else arm.soft_upper[k]
+        torque[k] = float(s)
+    name = " ".join(f"{j}{'+' if s > 0 else '-'}" for j, s in signs.items()) + " [feedback, regulated]"
+    return Profile(name, _vec(arm, **start), _vec(arm, **start), np.zeros(6, dtype=int), family, torque=torque)
+
+
+def feedback_profiles(arm: ArmInfo) -> list[Profile]:
+    out = [feedback(arm, {j: s}, "feedback single") for j in ARM_JOINTS for s in (1, -1)]
+    for joints in COMBOS:
+        fam = "feedback " + ("+".join(joints) if joints != ARM_JOINTS else "all six")
+        out += [feedback(arm, signs, fam) for signs in _sign_combos(joints)]
+    return out
+
+
 # ------------------------------------------------------------------------------------------------ the search
 class SwingBox:
-    """A swing as 24 numbers in [0, 1]: start pose (soft-limit box), target (hard limits +- OVERSHOOT), delays,
-    ramps."""
+    """A swing as numbers in [0, 1]. Open loop (24): start pose (soft-limit box), target (hard limits +-
+    OVERSHOOT), delays, ramps. Feedback (``feedback``, 18): start pose, torque shares (2 x - 1; below 0.1 in
+    magnitude: hold), delays."""
 
-    def __init__(self, arm: ArmInfo):
-        self.arm = arm
+    def __init__(self, arm: ArmInfo, feedback: bool = False):
+        self.arm, self.feedback = arm, feedback
+        self.dim = 18 if feedback else 24
         self.s_lo, self.s_hi = arm.soft_lower, arm.soft_upper
         self.t_lo, self.t_hi = arm.lower - OVERSHOOT, arm.upper + OVERSHOOT
+
+    def fits(self, p: Profile) -> bool:
+        return (p.torque is not None) == self.feedback
 
     def profile(self, x: np.ndarray, name: str, family: str) -> Profile:
         x = np.clip(np.asarray(x, dtype=float), 0.0, 1.0)
         start = self.s_lo + x[0:6] * (self.s_hi - self.s_lo)
+        if self.feedback:
+            torque = 2 * x[6:12] - 1
+            torque = np.where(np.abs(torque) < 0.1, 0.0, torque)
+            delay = np.round(x[12:18] * MAX_DELAY).astype(int)
+            return Profile(name, start, start, delay, family, torque=torque)
         target = self.t_lo + x[6:12] * (self.t_hi - self.t_lo)
         delay = np.round(x[12:18] * MAX_DELAY).astype(int)
         ramp = np.round(x[18:24] * MAX_RAMP).astype(int)
         return Profile(name, start, target, delay, family, ramp)
 
     def encode(self, p: Profile) -> np.ndarray:
+        if self.feedback:
+            x = np.concatenate([(p.start - self.s_lo) / (self.s_hi - self.s_lo), (p.torque + 1) / 2,
+                                p.delay / MAX_DELAY])
+            return np.clip(x, 0.0, 1.0)
         x = np.concatenate([(p.start - self.s_lo) / (self.s_hi - self.s_lo),
                             (p.target - self.t_lo) / (self.t_hi - self.t_lo), p.delay / MAX_DELAY, p.ramp / MAX_RAMP])
         return np.clip(x, 0.0, 1.0)
@@ -430,20 +534,22 @@ def _score(m: dict, mode: str, limit: float) -> float:
 
 
 def search(env, arm: ArmInfo, method: str, mode: str, generations: int, seeds: list[Profile],
-           rng_seed: int = 0, strike: int = STRIKE, limit: float = CURRENT_LIMIT, log=print) -> dict:
-    """CMA-ES (pycma) or random search over :class:`SwingBox` maximizing the ``mode``'s metric (``MODES``: the peak
-    speed, or the forward component, with or without the 8 A limit). One generation is one batch of
-    ``env.num_envs`` swings. Returns the best profile's metrics and the history."""
-    box, n = SwingBox(arm), env.num_envs
-    label = mode
+           rng_seed: int = 0, strike: int = STRIKE, limit: float = CURRENT_LIMIT, feedback: bool = False,
+           regulate: float = REGULATE_CURRENT, log=print) -> dict:
+    """CMA-ES (pycma) or random search over :class:`SwingBox` (open-loop, or ``feedback`` swings) maximizing the
+    ``mode``'s metric (``MODES``: the peak speed, or the forward component, with or without the limits). One
+    generation is one batch of ``env.num_envs`` swings. Returns the best profile's metrics and the history."""
+    box, n = SwingBox(arm, feedback), env.num_envs
+    seeds = [p for p in seeds if box.fits(p)]
+    label = f"{mode}{' feedback' if feedback else ''}"
     best, history = None, []
     rng = np.random.default_rng(rng_seed)
-    x0 = np.clip(box.encode(seeds[0]), 0.02, 0.98) if seeds else np.full(24, 0.5)
+    x0 = np.clip(box.encode(seeds[0]), 0.02, 0.98) if seeds else np.full(box.dim, 0.5)
 
     def evaluate(xs, g):
         nonlocal best
         profs = [box.profile(x, f"search {label} g{g} #{i}", f"search {method} {label}") for i, x in enumerate(xs)]
-        ms = run_profiles(env, profs, arm, strike=strike, limit=limit)
+        ms = run_profiles(env, profs, arm, strike=strike, limit=limit, regulate=regulate)
         scores = [_score(m, mode, limit) for m in ms]
         for m, s in zip(ms, scores):
             if best is None or s > best[0]:
@@ -468,7 +574,7 @@ def search(env, arm: ArmInfo, method: str, mode: str, generations: int, seeds: l
             es.tell(xs, [-s for s in scores])
     elif method == "random":
         for g in range(generations):
-            xs = [rng.uniform(0, 1, 24) for _ in range(n)]
+            xs = [rng.uniform(0, 1, box.dim) for _ in range(n)]
             if g == 0:
                 for k, p in enumerate(seeds[: n // 2]):
                     xs[k] = box.encode(p)
@@ -478,9 +584,9 @@ def search(env, arm: ArmInfo, method: str, mode: str, generations: int, seeds: l
     s, m = best
     m = dict(m, score=s)
     key, constrained = MODES[mode]
-    m["name"] = f"best of search ({method}, {mode}: max {key})"
-    return {"method": method, "mode": mode, "objective": key, "constrained": constrained, "generations": generations,
-            "popsize": n, "best": m, "history": history}
+    m["name"] = f"best of search ({method}, {label}: max {key})"
+    return {"method": method, "mode": mode, "feedback": feedback, "objective": key, "constrained": constrained,
+            "generations": generations, "popsize": n, "best": m, "history": history}
 
 
 # ------------------------------------------------------------------------------------------------ kinematics
@@ -515,7 +621,8 @@ def jacobian(env, arm: ArmInfo, q_arm: np.ndarray, eps: float = 1e-3) -> np.ndar
 
 # ------------------------------------------------------------------------------------------------ output
 def _profile_of(m: dict) -> Profile:
-    return Profile(m["name"], m["start"], m["target"], m["delay"], m.get("family", ""), m.get("ramp"))
+    return Profile(m["name"], m["start"], m["target"], m["delay"], m.get("family", ""), m.get("ramp"),
+                   m.get("torque"))
 
 
 def _fmt(v, f="{:.2f}"):
@@ -523,9 +630,10 @@ def _fmt(v, f="{:.2f}"):
 
 
 def table(rows: list[dict]) -> str:
-    head = ("| profile | peak v [m/s] | t peak [s] | v, joints <= 17 rad/s | v, abs(I) <= 8 A | v, both limits "
+    head = ("| profile | peak v [m/s] | t peak [s] | v, joints <= vel. limit | v, abs(I) <= I limit | v, both limits "
             "| forward v, both limits | forward v, both + swing height | peak abs(I) [A] | wind-up abs(I) [A] "
-            "| > 8 A [s] | longest > 8 A [s] | max joint speed [rad/s] (joint) | max motor torque [N m] (joint) "
+            "| > I limit [s] | longest > I limit [s] | max joint speed [rad/s] (joint) "
+            "| max motor torque [N m] (joint) "
             "| max base ang. vel [rad/s] |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for m in rows:
@@ -551,21 +659,22 @@ def _v(v, p=1):
 def detail(m: dict) -> str:
     f = _v
     lines = [
-        f"{m['name']}: peak {m['peak_speed']:.2f} m/s at {m['t_peak']:.2f} s; joints <= 17 rad/s "
+        f"{m['name']}: peak {m['peak_speed']:.2f} m/s at {m['t_peak']:.2f} s; joints <= velocity limit "
         f"{m['speed_vlim']:.2f}, "
-        f"|I| <= 8 A {m['speed_8A']:.2f}, both {m['speed_limits']:.2f} m/s; forward component: peak "
+        f"|I| <= limit {m['speed_8A']:.2f}, both {m['speed_limits']:.2f} m/s; forward component: peak "
         f"{m['peak_forward']:.2f}, both limits {m['forward_limits']:.2f}, both + swing height "
         f"{m['forward_task']:.2f} m/s",
         f"  start {f(m['start'], 2)} target {f(m['target'], 2)} delay {m['delay']} ramp {m['ramp']}",
         f"  at the peak: q {f(m['q_at_peak'], 2)}, qd {f(m['qd_at_peak'])}, sweet spot from the base "
         f"{f(m['ee_pos_at_peak'], 2)} m, velocity {f(m['ee_vel_at_peak'])} m/s",
-        f"  max |qd| {f(m['joint_speed_max'])}, max |motor speed| {f(m['motor_speed_max'])} (limit 17); first above "
+        f"  max |qd| {f(m['joint_speed_max'])}, max |motor speed| {f(m['motor_speed_max'])}; first above the limit "
         f"at {_fmt(m['first_over_speed_limit'])} s",
-        f"  max |joint tau| {f(m['joint_torque_max'])}, max |motor tau| {f(m['motor_torque_max'])} (limit 40)",
+        f"  max |joint tau| {f(m['joint_torque_max'])}, max |motor tau| {f(m['motor_torque_max'])}",
         f"  share of the steps to the peak on the torque-speed law {f(m['share_on_speed_law'], 2)}, on the effort "
         f"limit {f(m['share_on_effort_limit'], 2)}",
         f"  |I| peak {m['peak_current']:.1f} A, at the peak {m['current_at_peak']:.1f} A, wind-up peak "
-        f"{m['windup_peak_current']:.1f} A, first > 8 A at {_fmt(m['first_over_limit'])} s, in the 0.1 s after the "
+        f"{m['windup_peak_current']:.1f} A, first over the limit at {_fmt(m['first_over_limit'])} s, in the 0.1 s "
+        f"after the "
         f"peak up to {_fmt(m['post_peak_current'], '{:.1f}')} A; at hard position limits at the peak: "
         f"{m['joints_at_hard_limit_at_peak']}",
     ]
@@ -588,8 +697,13 @@ def main(argv=None):
     p = Parser(description=__doc__)
     add_flag(p, "--task", default="anymal_badminton")
     add_flag(p, "--num_envs", type=int_in(1), default=16, help="profiles run side by side (the search's population)")
-    add_flag(p, "--profiles", choices=("bang", "single", "none"), default="bang",
-             help="hand-made profiles: single-joint and combination bang-bang steps (bang), single-joint only, none")
+    add_flag(p, "--profiles", choices=("bang", "single", "feedback", "all", "none"), default="bang",
+             help="hand-made profiles: open-loop single-joint and combination bang-bang steps (bang), single-joint "
+                  "only, the current-regulated feedback swings of the same joints (feedback), both (all), none")
+    add_flag(p, "--feedback_search", action="store_true",
+             help="the search varies feedback swings (start pose, torque shares, delays) instead of open-loop targets")
+    add_flag(p, "--regulate_current", type=finite_float(0.0), default=REGULATE_CURRENT,
+             help="the feedback swings' current setpoint [A]")
     add_flag(p, "--search", choices=("cma", "random", "none"), default="cma")
     add_flag(p, "--generations", type=int_in(1), default=30, help="search generations, each mode")
     add_flag(p, "--modes", default="vlim,limits,limits_forward,task",
@@ -599,8 +713,13 @@ def main(argv=None):
                   f"25 deg), task (forward, both limits, the sweet spot in the task's swing-height band)")
     add_flag(p, "--strike", type=int_in(5), default=STRIKE, help="control steps of the strike window")
     add_flag(p, "--current_limit", type=finite_float(0.0), default=CURRENT_LIMIT)
+    add_flag(p, "--arm_velocity_limit", type=finite_float(0.0), default=None,
+             help="what-if: the arm motors' velocity limit [rad/s] (default: the project's, 17)")
+    add_flag(p, "--motor_constant", type=finite_float(0.0), default=None,
+             help="what-if: the arm's K_m in the current model [N m / sqrt(W)] (default: the project's, 3)")
     add_flag(p, "--device", default="cpu")
     add_flag(p, "--seed", type=int_in(0), default=0)
+    add_flag(p, "--seeds_from", help="a previous run's --json: its profiles and search bests seed the searches")
     add_flag(p, "--json", help="write results here")
     add_flag(p, "--traces", action="store_true", help="per-step traces of the best profiles in the JSON")
     add_flag(p, "--verbose", action="store_true", help="Warp's per-module load lines")
@@ -613,7 +732,8 @@ def main(argv=None):
 
     configure_warp_output(args.verbose)
     t0 = time.time()
-    env = make_env(args.num_envs, args.device, args.seed, task=args.task)
+    env = make_env(args.num_envs, args.device, args.seed, task=args.task, velocity_limit=args.arm_velocity_limit,
+                   motor_constant=args.motor_constant)
     arm = ArmInfo.of(env)
     print(f"{args.task}: {args.num_envs} envs on {args.device}, built in {time.time() - t0:.1f} s; control dt "
           f"{env.dt} s, arm kp {arm.kp.tolist()}, kd {arm.kd.tolist()}, effort {arm.effort.tolist()} N m, "
@@ -626,29 +746,42 @@ def main(argv=None):
            f"{os.cpu_count()} cores", "date": datetime.datetime.now(datetime.timezone.utc).isoformat(),
            "windup_steps": WINDUP, "hold_steps": HOLD, "strike_steps": strike, "dt": env.dt,
            "current_limit": limit, "overshoot_rad": OVERSHOOT, "forward_direction": FORWARD.tolist(),
+           "arm_velocity_limit_override": args.arm_velocity_limit, "motor_constant_override": args.motor_constant,
+           "regulate_current": args.regulate_current,
            "arm": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in dataclasses.asdict(arm).items()},
            "joints": list(ARM_JOINTS), "lever_arms_default": levers}
     profiles = []
-    if args.profiles in ("bang", "single"):
+    if args.profiles in ("bang", "single", "all"):
         profiles += single_joint_profiles(arm)
-    if args.profiles == "bang":
+    if args.profiles in ("bang", "all"):
         profiles += combo_profiles(arm)
+    if args.profiles in ("feedback", "all"):
+        profiles += feedback_profiles(arm)
     rows = []
     if profiles:
         t = time.time()
-        rows = run_profiles(env, profiles, arm, strike=strike, limit=limit)
+        rows = run_profiles(env, profiles, arm, strike=strike, limit=limit, regulate=args.regulate_current)
         print(f"{len(profiles)} profiles in {time.time() - t:.0f} s", flush=True)
     out["profiles"] = rows
     searches = []
     valid = [m for m in rows if m.get("valid") and not m["terminated"]]
+    # the search's seeds: the best hand-made profiles, a previous run's profiles and bests, this run's earlier bests
+    pool = list(valid)
+    if args.seeds_from:
+        prev = json.loads(Path(args.seeds_from).read_text())
+        pool += [m for m in prev.get("profiles", []) + [r["best"] for r in prev.get("search", [])]
+                 if m.get("valid") and not m.get("terminated")]
     if args.search != "none":
         for mode in modes:
             key, _ = MODES[mode]
-            seeds = [_profile_of(m) for m in sorted(valid, key=lambda m, key=key: -m[key])[: args.num_envs // 2]]
+            ranked = sorted((m for m in pool if key in m), key=lambda m, key=key: -m[key])
+            seeds = [_profile_of(m) for m in ranked]  # the search keeps the best num_envs / 2 of its kind
             t = time.time()
-            res = search(env, arm, args.search, mode, args.generations, seeds, args.seed, strike, limit)
+            res = search(env, arm, args.search, mode, args.generations, seeds, args.seed, strike, limit,
+                         args.feedback_search, args.regulate_current)
             print(f"search ({mode}): {time.time() - t:.0f} s", flush=True)
             searches.append(res)
+            pool.append(res["best"])
     out["search"] = searches
     # the best of each kind, with their kinematics (and traces)
     bests = [s["best"] for s in searches]
@@ -665,7 +798,8 @@ def main(argv=None):
                 a["lever_arms"] = np.linalg.norm(jac, axis=1).tolist()
                 a["contribution"] = ((jac @ (v / max(np.linalg.norm(v), 1e-9))) * np.array(a["qd"])).tolist()
     if args.traces and bests:
-        again = run_profiles(env, [_profile_of(m) for m in bests], arm, strike=strike, traces=True, limit=limit)
+        again = run_profiles(env, [_profile_of(m) for m in bests], arm, strike=strike, traces=True, limit=limit,
+                             regulate=args.regulate_current)
         out["traces"] = {m["name"]: m["trace"] for m in again}
     env.close()
     # the printout: per family the best, then every profile
