@@ -50,8 +50,8 @@ class GracefulStop:
     def _expire(self) -> None:
         if self.reason is None:
             self.reason = BUDGET
-            os.write(2, f"\n[train] {BUDGET}={self.budget_s:g} s reached: stopping after this {self.what} and saving "
-                        f"it\n".encode())
+            # budget_s is what was left when the context opened, not the flag's value: say neither
+            os.write(2, f"\n[train] {BUDGET} reached: stopping after this {self.what} and saving it\n".encode())
 
     def __enter__(self) -> "GracefulStop":
         if threading.current_thread() is threading.main_thread():  # signal handlers can only be set from there
