@@ -136,6 +136,7 @@ def test_swing_rewards_fire_once_per_swing_in_the_env():
         v_err = (env.ee_vel_w - target[1]).norm(dim=-1)
         d = 1 - (racket_normal(env) * target[2]).sum(-1)
         torch.testing.assert_close(inc["ee_pos_tracking"], w["ee_pos_tracking"] * ev / (1 + p_err / 0.1))
-        torch.testing.assert_close(inc["ee_swing_velocity"], w["ee_swing_velocity"] * ev / (1 + v_err ** 2 / 4.0))
+        sigma_v = cfg.rewards["ee_swing_velocity"].params["sigma"]
+        torch.testing.assert_close(inc["ee_swing_velocity"], w["ee_swing_velocity"] * ev / (1 + v_err ** 2 / sigma_v))
         torch.testing.assert_close(inc["ee_orientation_tracking"], w["ee_orientation_tracking"] * ev / (1 + d ** 2))
     assert events == 4
