@@ -67,12 +67,14 @@ BIND_TOL = 0.5  # N m: a motor torque within this of a bound sits on it
 REGULATE_CURRENT = 7.0  # A, the feedback swings' current setpoint (below the 8 A limit: it acts a step late)
 U0 = 0.6  # the feedback swings' first torque scale
 VEL_GUARD = 0.97  # a feedback swing stops driving a motor past this share of its velocity limit
+FACE_MAX_DEG = 45.0  # the racket face within this of face-on to the sweet spot's motion counts as a hit (task_face)
 # the nominal commanded direction: toward the opponent's court (+x: the robot starts facing the net, yaw 0) at the
 # middle of the task's elevation range (10-40 deg)
 FORWARD = np.array([math.cos(math.radians(25.0)), 0.0, math.sin(math.radians(25.0))])
 # search objectives: the metric, and whether the wind-up's current is penalized (the current-limited ones)
 MODES = {"free": ("peak_speed", False), "vlim": ("speed_vlim", False), "8A": ("speed_8A", True),
          "limits": ("speed_limits", True), "limits_forward": ("forward_limits", True), "task": ("forward_task", True),
+         "task_face": ("forward_face", True),
          "free_forward": ("peak_forward", False), "vlim_forward": ("forward_vlim", False)}
 
 
@@ -213,6 +215,8 @@ def regulated_targets(p: Profile, arm: ArmInfo, k: int, q: np.ndarray, qd: np.nd
 
 def _record(env, arm: ArmInfo) -> dict[str, np.ndarray]:
     """This step's quantities of every env (host arrays)."""
+    from legged_badminton.envs.badminton.swing_command import racket_normal
+
     a = arm.index
     act = env.actuator
     base_com = env.base_pos + _rotate(env.base_quat, env._body_com[:, env.base_body])
@@ -222,6 +226,9 @@ def _record(env, arm: ArmInfo) -> dict[str, np.ndarray]:
         "speed_rel_base": torch.linalg.vector_norm(env.ee_vel_w - v_base_at_ee, dim=-1),
         "forward": env.ee_vel_w @ torch.as_tensor(FORWARD, dtype=torch.float32, device=env.device),
         "ee_z": env.ee_pos_w[:, 2],
+        # |cos| of the racket-face normal against the sweet-spot velocity: 1 face-on, 0 edge-on
+        "face_cos": ((racket_normal(env) * env.ee_vel_w).sum(-1).abs()
+                     / torch.linalg.vector_norm(env.ee_vel_w, dim=-1).clamp_min(1e-6)),
         "ee_vel": env.ee_vel_w,
         "ee_pos": env.ee_pos_w - env.base_pos,
         "current": act.current,
@@ -315,7 +322,8 @@ def metrics(rec: dict[str, np.ndarray], i: int, first_done: int, arm: ArmInfo, d
             hold: int = HOLD, limit: float = CURRENT_LIMIT) -> dict:
     """One env's metrics over the strike window. The limited peaks count the steps up to which every strike step
     so far kept |I| <= ``limit`` (``_8A``), every arm joint and motor speed <= its velocity limit (``_vlim``), or
-    both (``_limits``); ``forward_task`` also needs the sweet spot in the task's swing-height band at that step.
+    both (``_limits``); ``forward_task`` also needs the sweet spot in the task's swing-height band at that step,
+    ``forward_face`` that and the racket face within ``FACE_MAX_DEG`` of face-on to the motion.
     A limited peak is 0 where no step qualifies."""
     s0 = windup + hold
     end = min(rec["speed"].shape[0], first_done)  # the steps before an automatic reset
@@ -340,6 +348,8 @@ def metrics(rec: dict[str, np.ndarray], i: int, first_done: int, arm: ArmInfo, d
         out[f"forward_{tag}"], _ = _peak(fwd, mask)
         out[f"t_peak_{tag}"] = None if kk is None else (kk + 1) * dt
     out["forward_task"], k_task = _peak(fwd, ok & band)
+    face = rec["face_cos"][w, i] >= math.cos(math.radians(FACE_MAX_DEG))
+    out["forward_face"], k_face = _peak(fwd, ok & band & face)
     _, k_lim = _peak(speed, ok)
     over = np.abs(rec["current"][w, i]) > limit
     runs, longest = 0, 0
@@ -361,6 +371,7 @@ def metrics(rec: dict[str, np.ndarray], i: int, first_done: int, arm: ArmInfo, d
                 "current": float(rec["current"][t, i]),
                 "q": rec["q"][t, i].tolist(), "qd": rec["qd"][t, i].tolist(), "ee_vel": rec["ee_vel"][t, i].tolist(),
                 "ee_pos": rec["ee_pos"][t, i].tolist(), "ee_z": float(rec["ee_z"][t, i]),
+                "face_angle_deg": math.degrees(math.acos(min(1.0, float(rec["face_cos"][t, i])))),
                 "share_on_speed_law": (b == 2).mean(0).tolist(), "share_on_effort_limit": (b == 1).mean(0).tolist()}
 
     out.update({
@@ -387,6 +398,7 @@ def metrics(rec: dict[str, np.ndarray], i: int, first_done: int, arm: ArmInfo, d
         "share_on_effort_limit": (bind == 1).mean(0).tolist(),
         "at_limits_peak": state_at(k_lim),
         "at_task_peak": state_at(k_task),
+        "at_face_peak": state_at(k_face),
     })
     return out
 
@@ -631,21 +643,23 @@ def _fmt(v, f="{:.2f}"):
 
 def table(rows: list[dict]) -> str:
     head = ("| profile | peak v [m/s] | t peak [s] | v, joints <= vel. limit | v, abs(I) <= I limit | v, both limits "
-            "| forward v, both limits | forward v, both + swing height | peak abs(I) [A] | wind-up abs(I) [A] "
+            "| forward v, both limits | forward v, both + swing height | same, face-on | peak abs(I) [A] "
+            "| wind-up abs(I) [A] "
             "| > I limit [s] | longest > I limit [s] | max joint speed [rad/s] (joint) "
             "| max motor torque [N m] (joint) "
             "| max base ang. vel [rad/s] |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for m in rows:
         if not m.get("valid"):
-            lines.append(f"| {m['name']} | terminated before the strike |" + " |" * 13)
+            lines.append(f"| {m['name']} | terminated before the strike |" + " |" * 14)
             continue
         js = int(np.argmax(m["joint_speed_max"]))
         jt = int(np.argmax(m["motor_torque_max"]))
         lines.append(
             f"| {m['name']}{' (fell)' if m['terminated'] else ''} | {m['peak_speed']:.2f} | {m['t_peak']:.2f} "
             f"| {m['speed_vlim']:.2f} | {m['speed_8A']:.2f} | {m['speed_limits']:.2f} | {m['forward_limits']:.2f} "
-            f"| {m['forward_task']:.2f} | {m['peak_current']:.1f} | {m['windup_peak_current']:.1f} "
+            f"| {m['forward_task']:.2f} | {m['forward_face']:.2f} | {m['peak_current']:.1f} "
+            f"| {m['windup_peak_current']:.1f} "
             f"| {m['time_over_limit']:.2f} | {m['longest_over_limit']:.2f} "
             f"| {m['joint_speed_max'][js]:.1f} ({ARM_JOINTS[js]}) | {m['motor_torque_max'][jt]:.1f} ({ARM_JOINTS[jt]}) "
             f"| {m['peak_base_ang_vel']:.2f} |")
@@ -663,7 +677,7 @@ def detail(m: dict) -> str:
         f"{m['speed_vlim']:.2f}, "
         f"|I| <= limit {m['speed_8A']:.2f}, both {m['speed_limits']:.2f} m/s; forward component: peak "
         f"{m['peak_forward']:.2f}, both limits {m['forward_limits']:.2f}, both + swing height "
-        f"{m['forward_task']:.2f} m/s",
+        f"{m['forward_task']:.2f}, and face-on {m['forward_face']:.2f} m/s",
         f"  start {f(m['start'], 2)} target {f(m['target'], 2)} delay {m['delay']} ramp {m['ramp']}",
         f"  at the peak: q {f(m['q_at_peak'], 2)}, qd {f(m['qd_at_peak'])}, sweet spot from the base "
         f"{f(m['ee_pos_at_peak'], 2)} m, velocity {f(m['ee_vel_at_peak'])} m/s",
@@ -679,11 +693,13 @@ def detail(m: dict) -> str:
         f"{m['joints_at_hard_limit_at_peak']}",
     ]
     for what, a in (("within both limits", m.get("at_limits_peak")),
-                    ("forward, within both limits, at the swing height", m.get("at_task_peak"))):
+                    ("forward, within both limits, at the swing height", m.get("at_task_peak")),
+                    ("forward, within both limits, at the swing height, face-on", m.get("at_face_peak"))):
         if a is None:
             continue
         lines.append(f"  at the peak {what} ({a['t']:.2f} s, {a['speed']:.2f} m/s, forward "
-                     f"{a['forward']:.2f}, I {a['current']:.1f} A, sweet spot height {a['ee_z']:.2f} m): "
+                     f"{a['forward']:.2f}, I {a['current']:.1f} A, sweet spot height {a['ee_z']:.2f} m, face "
+                     f"{a['face_angle_deg']:.0f} deg off face-on): "
                      f"q {f(a['q'], 2)}, qd {f(a['qd'])};"
                      f" on the torque-speed law {f(a['share_on_speed_law'], 2)}, on the effort limit "
                      f"{f(a['share_on_effort_limit'], 2)}")
@@ -710,7 +726,8 @@ def main(argv=None):
              help=f"comma-separated search objectives, of {list(MODES)}: free (peak |v|), vlim (every arm joint and "
                   f"motor <= its velocity limit since the strike began), 8A (|I| <= the current limit since the "
                   f"strike began), limits (both), *_forward (v along the nominal command direction, +x elevated "
-                  f"25 deg), task (forward, both limits, the sweet spot in the task's swing-height band)")
+                  f"25 deg), task (forward, both limits, the sweet spot in the task's swing-height band), task_face "
+                  f"(and the racket face within {FACE_MAX_DEG:.0f} deg of face-on to the motion)")
     add_flag(p, "--strike", type=int_in(5), default=STRIKE, help="control steps of the strike window")
     add_flag(p, "--current_limit", type=finite_float(0.0), default=CURRENT_LIMIT)
     add_flag(p, "--arm_velocity_limit", type=finite_float(0.0), default=None,
@@ -785,13 +802,13 @@ def main(argv=None):
     out["search"] = searches
     # the best of each kind, with their kinematics (and traces)
     bests = [s["best"] for s in searches]
-    for key in ("peak_speed", "speed_limits", "forward_limits", "forward_task"):
+    for key in ("peak_speed", "speed_limits", "forward_limits", "forward_task", "forward_face"):
         if valid:
             b = max(valid, key=lambda m, key=key: m[key])
             if all(b is not x for x in bests):
                 bests.append(b)
     for m in bests:
-        for a in (m.get("at_limits_peak"), m.get("at_task_peak")):
+        for a in (m.get("at_limits_peak"), m.get("at_task_peak"), m.get("at_face_peak")):
             if a is not None:
                 jac = jacobian(env, arm, np.array(a["q"]))
                 v = np.array(a["ee_vel"])
@@ -807,7 +824,7 @@ def main(argv=None):
     for m in valid:
         fams.setdefault(m["family"], []).append(m)
     seen, uniq = set(), []
-    for key in ("peak_speed", "speed_limits", "forward_task"):
+    for key in ("peak_speed", "speed_limits", "forward_task", "forward_face"):
         for v in fams.values():
             b = max(v, key=lambda m, key=key: m[key])
             if id(b) not in seen:
@@ -815,7 +832,7 @@ def main(argv=None):
                 uniq.append(b)
     uniq.sort(key=lambda m: list(fams).index(m["family"]))
     print("\nbest per family (by peak speed, by speed within both limits, by forward speed within both limits at "
-          "the swing height):\n")
+          "the swing height, and also face-on):\n")
     print(table(uniq))
     if searches:
         print("\nthe searches' best:\n")

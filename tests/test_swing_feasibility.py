@@ -40,6 +40,7 @@ def test_an_elbow_bang_step_swings_faster_than_holding_and_the_metrics_are_plaus
             assert r[f"speed_{tag}"] <= r["peak_speed"] + 1e-6 and r[f"forward_{tag}"] <= r["peak_forward"] + 1e-6
         assert r["speed_limits"] <= min(r["speed_8A"], r["speed_vlim"]) + 1e-6
         assert r["forward_task"] <= max(r["forward_limits"], 0.0) + 1e-6  # 0: no step qualifies
+        assert r["forward_face"] <= max(r["forward_task"], 0.0) + 1e-6
         assert 0 < r["t_peak"] <= STRIKE * env.dt + 1e-9
         assert r["longest_over_limit"] <= r["time_over_limit"] <= STRIKE * env.dt + 1e-9
         # the motor torques stay within the effort limit (the torque-speed clip); the serial shoulder torque may
