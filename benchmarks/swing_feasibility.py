@@ -56,6 +56,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from legged_badminton.utils.cli import Parser, add_flag, finite_float, int_in  # noqa: E402
+from legged_badminton.utils.math import quat_rotate  # noqa: E402
 
 ARM_JOINTS = ("SH_ROT", "SH_FLE", "EL_FLE", "FA_ROT", "WRIST_1", "WRIST_2")
 OVERSHOOT = 3.0  # rad past the hard limit: kp e >= effort + kd * 17 rad/s on every arm joint (e >= 1.9 / 1.6 / 2.8)
@@ -219,7 +220,7 @@ def _record(env, arm: ArmInfo) -> dict[str, np.ndarray]:
 
     a = arm.index
     act = env.actuator
-    base_com = env.base_pos + _rotate(env.base_quat, env._body_com[:, env.base_body])
+    base_com = env.base_pos + quat_rotate(env.base_quat, env._body_com[:, env.base_body])
     v_base_at_ee = env.base_lin_vel_w + torch.cross(env.base_ang_vel_w, env.ee_pos_w - base_com, dim=-1)
     return {
         "speed": torch.linalg.vector_norm(env.ee_vel_w, dim=-1),
@@ -240,12 +241,6 @@ def _record(env, arm: ArmInfo) -> dict[str, np.ndarray]:
         "target": act.target[:, a],
         "base_ang_vel": torch.linalg.vector_norm(env.base_ang_vel_w, dim=-1),
     }
-
-
-def _rotate(q, v):
-    from legged_badminton.utils.math import quat_rotate
-
-    return quat_rotate(q, v)
 
 
 def run_batch(env, arm: ArmInfo, profiles: list[Profile], windup: int = WINDUP, hold: int = HOLD,
