@@ -1,6 +1,7 @@
 """Env throughput of a task with random actions, next to the raw Newton physics rate of the same model.
 
     python benchmarks/bench_env.py --task anymal_reach --num_envs 1024 4096 8192 [--steps 200] [--json OUT.json]
+                                   [--compile_mode reduce-overhead]
 
 For each size, in the same process:
   env      : env.step(random actions) - physics (CUDA graph) + actuator kernel + observations, rewards, resets
@@ -50,11 +51,13 @@ def timed_rate(env, one_step, steps: int, device: str) -> float:
     return env.num_envs * steps / (time.perf_counter() - t)
 
 
-def bench_one(spec, num_envs: int, steps: int, device: str) -> dict:
+def bench_one(spec, num_envs: int, steps: int, device: str, compile_mode: str | None = None) -> dict:
     """The three rates from the same start (all envs reset) under the same random-action sequence, so that the
     contact load (standing vs fallen robots, which changes the solver's cost) is alike in all three."""
     cfg = spec.env_cfg()
     cfg.num_envs = num_envs
+    if compile_mode is not None:
+        cfg.torch_compile_mode = compile_mode
     t0 = time.time()
     env = spec.env_class(cfg, device=device)
     build_s = time.time() - t0
@@ -93,7 +96,7 @@ def bench_one(spec, num_envs: int, steps: int, device: str) -> dict:
     mem = torch.cuda.max_memory_allocated() / 2**30 if device.startswith("cuda") else float("nan")
     out = {"num_envs": num_envs, "env_steps_per_s": env_rate, "physics_steps_per_s": phys_rate,
            "solver_steps_per_s": solver_rate, "env_over_physics": phys_rate / env_rate, "build_s": build_s,
-           "torch_peak_mem_gib": mem}
+           "torch_peak_mem_gib": mem, "compile_mode": cfg.torch_compile_mode}
     del env
     return out
 
@@ -105,6 +108,8 @@ def main():
     add_flag(p, "--steps", type=int, default=200)
     add_flag(p, "--device", default="cuda:0" if torch.cuda.is_available() else "cpu")
     add_flag(p, "--json", help="write results here")
+    add_flag(p, "--compile_mode", choices=("default", "reduce-overhead"),
+             help="EnvCfg.torch_compile_mode (default: the task's; reduce-overhead replays the stages as CUDA graphs)")
     add_flag(p, "--verbose", action="store_true", help="Warp's per-module load lines")
     args = p.parse_args()
     from legged_badminton.utils.progress import configure_warp_output
@@ -116,11 +121,13 @@ def main():
     card = torch.cuda.get_device_name(0) if args.device.startswith("cuda") else platform.processor() or "cpu"
     rows = []
     for n in args.num_envs:
-        r = bench_one(spec, n, args.steps, args.device)
+        r = bench_one(spec, n, args.steps, args.device, args.compile_mode)
         rows.append(r)
         print(json.dumps(r), flush=True)
     date = datetime.date.today().isoformat()
-    print(f"\n{args.task} on {card} ({args.device}), {date}, {args.steps} timed steps, random actions\n")
+    mode = rows[0]["compile_mode"] if rows else args.compile_mode
+    print(f"\n{args.task} on {card} ({args.device}), {date}, {args.steps} timed steps, random actions, "
+          f"torch_compile_mode {mode}\n")
     print("| envs | env steps/s | physics graph steps/s | solver-only steps/s | physics/env | build s |")
     print("|---:|---:|---:|---:|---:|---:|")
     for r in rows:
