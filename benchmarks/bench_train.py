@@ -111,14 +111,16 @@ def _timed_learn(runner, iterations: int, device: str) -> float:
     return wall - sum(saves)
 
 
-def bench(task: str, num_envs: int | None, iterations: int, warmup: int, device: str | None, seed: int) -> dict:
+def bench(task: str, num_envs: int | None, iterations: int, warmup: int, device: str | None, seed: int,
+          compile_mode: str | None = None) -> dict:
     from types import SimpleNamespace
 
     from legged_badminton.rl.loading import build_env, build_runner
     from legged_badminton.utils.progress import configure_warp_output
 
     configure_warp_output(False)
-    args = SimpleNamespace(task=task, num_envs=num_envs, device=device, seed=seed, max_iterations=None)
+    args = SimpleNamespace(task=task, num_envs=num_envs, device=device, seed=seed, max_iterations=None,
+                           compile_mode=compile_mode)
     spec, env_cfg, train_cfg, device = build_cfgs(args)
     train_cfg.save_interval = 10**9  # no checkpoint inside the timed windows (training saves every 50: amortized)
     seed_everything(train_cfg.seed)
@@ -147,7 +149,8 @@ def bench(task: str, num_envs: int | None, iterations: int, warmup: int, device:
     if callable(close):
         close()
     return {
-        "task": spec.name, "algorithm": train_cfg.algorithm.class_name, "num_envs": env.num_envs,
+        "task": spec.name, "compile_mode": getattr(env_cfg, "torch_compile_mode", None),
+        "algorithm": train_cfg.algorithm.class_name, "num_envs": env.num_envs,
         "num_steps_per_env": train_cfg.num_steps_per_env, "iterations": iterations, "warmup_iterations": warmup,
         "env_build_s": round(build_s, 2), "warmup_s": round(warmup_s, 2),
         "end_to_end": {"iteration_ms": round(1e3 * wall / iterations, 2),
@@ -184,9 +187,11 @@ def main(argv=None) -> dict:
     add_flag(p, "--device", help="'cuda', 'cuda:N' or 'cpu' (default: cuda if available)")
     add_flag(p, "--seed", type=SEED, default=1)
     add_flag(p, "--json", help="also write the result here")
+    add_flag(p, "--compile_mode", choices=("default", "reduce-overhead"),
+             help="EnvCfg.torch_compile_mode (default: the task's; reduce-overhead replays the env's stages as CUDA graphs)")
     args = p.parse_args(argv)
     out = check_output_file(args.json, "--json") if args.json else None
-    result = bench(args.task, args.num_envs, args.iterations, args.warmup, args.device, args.seed)
+    result = bench(args.task, args.num_envs, args.iterations, args.warmup, args.device, args.seed, args.compile_mode)
     print(format_table(result))
     if out is not None:
         atomic_write_text(out, json.dumps(result, indent=2) + "\n")

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # One GPU training call of a task within a wall-clock budget, then the project's evaluation.
-#   bash benchmarks/gpu_train.sh TASK OUT_DIR BUDGET_S [RESUME_LOGS_ROOT] [EVAL_STEPS]
+#   [COMPILE_MODE=reduce-overhead] bash benchmarks/gpu_train.sh TASK OUT_DIR BUDGET_S [RESUME_LOGS_ROOT] [EVAL_STEPS]
 # Leaves in OUT_DIR: the newest checkpoint, the TensorBoard events file, train.log (MuJoCo-Warp's per-step overflow
 # warnings filtered), eval.json. With RESUME_LOGS_ROOT (a logs root holding <task>/<run>/model_N.pt, or the word
 # `committed` for resources/policies/<task>/) it resumes. Evaluating
@@ -20,7 +20,8 @@ START=$(date +%s)
 # train.py stops itself at the budget and saves that iteration (--max_wall_s); the timeout's SIGINT, 60 s later, is
 # only a backstop: twice on 2026-12-22 a SIGINT from timeout ended train.py with no save (docs/gpu_runbook.md)
 PYTHONUNBUFFERED=1 timeout --signal=INT $((BUDGET + 60)) python legged_badminton/train.py --task "$TASK" \
-  --seed 1 --max_iterations 100000 --max_wall_s "$BUDGET" --logs_root "$LOGS" $RES 2>&1 \
+  --seed 1 --max_iterations 100000 --max_wall_s "$BUDGET" --logs_root "$LOGS" $RES \
+  ${COMPILE_MODE:+--compile_mode "$COMPILE_MODE"} 2>&1 \
   | grep --line-buffered -v "iterations limit reached\|To disable the print warning" > "$OUT/train.log"
 echo "train exit ${PIPESTATUS[0]} after $(( $(date +%s) - START )) s" | tee -a "$OUT/train.log"
 RUN=$(ls -td "$LOGS"/"$TASK"/*/ | head -1)
@@ -31,10 +32,10 @@ if [ "$TASK" = anymal_locomotion ]; then  # velocity tracking, command by comman
     --json "$OUT/eval.json" 2>&1 | grep -v "iterations limit reached\|To disable the print warning" | tail -12
 else
 PYTHONUNBUFFERED=1 python -m legged_badminton.evaluate --task "$TASK" --logs_root "$LOGS" --num_envs 4096 \
-  --steps "$EVAL_STEPS" --seed 7 --out "$OUT/eval.json" 2> "$OUT/eval.log" | tail -30
+  --steps "$EVAL_STEPS" --seed 7 ${COMPILE_MODE:+--compile_mode "$COMPILE_MODE"} --out "$OUT/eval.json" 2> "$OUT/eval.log" | tail -30
 fi
 if [ "$TASK" != anymal_reach ] && [ "$TASK" != anymal_locomotion ]; then  # tasks with shuttles: Level I with the ground-truth command too
   PYTHONUNBUFFERED=1 python -m legged_badminton.evaluate --task "$TASK" --logs_root "$LOGS" --num_envs 4096 \
-    --steps "$EVAL_STEPS" --seed 7 --ground_truth_command --out "$OUT/eval_level1.json" 2>> "$OUT/eval.log" | tail -30
+    --steps "$EVAL_STEPS" --seed 7 ${COMPILE_MODE:+--compile_mode "$COMPILE_MODE"} --ground_truth_command --out "$OUT/eval_level1.json" 2>> "$OUT/eval.log" | tail -30
 fi
 grep -E "Learning iteration|Swing/success_rate|Swing/position_error|Velocity/lin_vel_error|Steps per second|Iteration time" "$OUT/train.log" | tail -10

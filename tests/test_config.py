@@ -69,6 +69,17 @@ def test_cli_overrides_are_applied_last():
     args = make_parser("t").parse_args(["--task", "anymal_reach", "--device", "cpu"])
     _, env_cfg, train_cfg, _ = build_cfgs(args)
     assert env_cfg.num_envs == 8 and train_cfg.max_iterations == 3
+    assert env_cfg.torch_compile_mode == "default"
+    for kind in ("train", "play", "evaluate"):
+        args = make_parser("t", kind).parse_args(["--task", "anymal_reach", "--device", "cpu",
+                                                  "--compile_mode", "reduce-overhead"])
+        assert build_cfgs(args)[1].torch_compile_mode == "reduce-overhead"
+
+
+def test_bad_compile_mode_flag_exits_with_a_message(capsys):
+    with pytest.raises(SystemExit) as e:
+        make_parser("t").parse_args(["--task", "anymal_reach", "--compile_mode", "max-autotune"])
+    assert e.value.code != 0 and "--compile_mode" in capsys.readouterr().err
 
 
 def test_bad_device_is_a_config_error():

@@ -117,6 +117,9 @@ def make_parser(description: str, kind: str = "train", prog: str | None = None) 
     add_flag(p, "--seed", type=SEED, help="random seed of env and policy, in [0, 2^32)")
     add_flag(p, "--device", help="'cuda', 'cuda:N' or 'cpu' (default: cuda if available)")
     add_flag(p, "--experiment_name", help="logs/<experiment_name>/ (default: the task's)")
+    add_flag(p, "--compile_mode", choices=("default", "reduce-overhead"),
+             help="EnvCfg.torch_compile_mode of the env's compiled torch stages (reduce-overhead: replayed as CUDA "
+                  "graphs; default: the task's)")
     if kind == "train":
         add_flag(p, "--max_iterations", type=int_in(0), help="training iterations")
         add_flag(p, "--resume", action="store_true", help="continue from a checkpoint (see --load_run/--checkpoint)")
@@ -181,6 +184,8 @@ def build_cfgs(args, rank: int = 0, device: str | None = None) -> tuple:
     # command-line overrides: last, never overwritten afterwards
     if getattr(args, "num_envs", None) is not None:
         env_cfg.num_envs = args.num_envs
+    if getattr(args, "compile_mode", None) is not None:
+        env_cfg.torch_compile_mode = args.compile_mode
     if getattr(args, "seed", None) is not None:
         env_cfg.seed = args.seed
         train_cfg.seed = args.seed
