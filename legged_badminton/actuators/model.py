@@ -208,6 +208,12 @@ class ActuatorModel:
     ``target`` (torch, num_worlds x A) is written by the env (in place) before each control step; the outputs
     ``tau_motor``, ``omega_motor``, ``tau_joint`` (num_worlds x A) and ``current`` (num_worlds,) are torch tensors that
     alias the Warp arrays the kernel writes (zero copy). ``current`` is the mean over the substeps of a control step.
+
+    Motor space vs joint space: ``effort_limit`` / ``velocity_limit`` bound each *motor* (the kernel clips
+    ``tau_motor`` with ``omega_motor``). With a belt the two spaces differ (the driver joint carries its own motor
+    torque plus ratio x the belt motor's; the belt motor turns at qd_driven + ratio x qd_driver), so limits are
+    compared with ``tau_motor`` and :meth:`motor_velocity`, not with ``tau_joint`` / joint speeds. Direct drives
+    (no belt): motor space equals joint space, bit for bit.
     """
 
     def __init__(self, resolved: ResolvedActuators, q_index: Sequence[int], qd_index: Sequence[int],
@@ -241,8 +247,23 @@ class ActuatorModel:
         self.tau_joint = torch.zeros(shape, **f32)
         self.current = torch.zeros(num_worlds, **f32)
         self._w = {k: wp.from_torch(getattr(self, k)) for k in ("target", "tau_motor", "omega_motor", "tau_joint", "current")}
-        self.effort_limit = torch.as_tensor(r.tau_lim, **f32)
-        self.velocity_limit = torch.as_tensor(r.omega_lim, **f32)
+        self.effort_limit = torch.as_tensor(r.tau_lim, **f32)  # motor space (see the class docstring)
+        self.velocity_limit = torch.as_tensor(r.omega_lim, **f32)  # motor space
+        # the belt map on the torch side, dense (a mask and a matrix, no index lists: compile-safe, no host reads):
+        # belt_coupling[a, s] = ratio where joint a is belt-driven by driver joint s, else 0
+        coupling = np.zeros((self.num_actuators, self.num_actuators))
+        driven = np.flatnonzero(r.belt_driver >= 0)
+        coupling[driven, r.belt_driver[driven]] = r.belt_ratio[driven]
+        self.belt_coupling = torch.as_tensor(coupling, **f32)
+        self.belt_driven = torch.as_tensor(r.belt_driver >= 0, dtype=torch.bool, device=tdev)
+
+    def motor_velocity(self, joint_vel: torch.Tensor) -> torch.Tensor:
+        """Motor-space speeds (..., A) of joint speeds ``joint_vel`` (..., A), actuator order: a belt motor turns at
+        qd_driven + ratio * qd_driver (the kernel's ``om``), a direct drive at its joint's speed (returned bit for
+        bit, whatever the other joints hold). Unlike ``omega_motor`` (the speed at the last substep's start, what
+        the kernel clipped with) this maps the given state, e.g. the env's ``joint_vel`` after the step."""
+        coupled = joint_vel + (joint_vel.unsqueeze(-2) * self.belt_coupling).sum(-1)
+        return torch.where(self.belt_driven, coupled, joint_vel)
 
     def write_joint_properties(self, model, scales: Mapping[str, np.ndarray] | None = None) -> None:
         """Armature, Coulomb friction and viscous damping into the Newton model's joint fields (all worlds), each

@@ -59,7 +59,8 @@ def fig7d(runs: dict, limit: float):
 # ------------------------------------------------------------------------------------------------ Fig. 7E-F
 def fig7ef(runs: dict):
     """Per joint, each trial's peak |qdot| / velocity limit (arm, Fig. 7E) and peak |tau| / effort limit (legs,
-    Fig. 7F) over the swing window, and the mean over trials against time relative to T."""
+    Fig. 7F) over the swing window, and the mean over trials against time relative to T. Motor space (the limits
+    are the motors'): the arm's EL_FLE column is the belt motor's speed; legs have no belt."""
     out, panels = {}, {}
     for label, run in runs.items():
         m = run.meta

@@ -193,12 +193,13 @@ def value_vs_return(path, curves: dict) -> None:
 
 
 def joint_limits(path, panels: dict) -> None:
-    """Per policy two rows: arm joint speed / limit (7E), leg joint torque / limit (7F); box plots of the trials'
-    peaks and the mean over trials against time relative to T."""
+    """Per policy two rows: arm joint speed / limit (7E), leg joint torque / limit (7F), in motor space (the arm's
+    belt-driven elbow: its motor's speed); box plots of the trials' peaks and the mean over trials against time
+    relative to T."""
     rows = len(panels) * 2
     fig, axes = _subplots(rows, 2, figsize=(12, 2.8 * rows), squeeze=False)
     for p, (label, pan) in enumerate(panels.items()):
-        for r, (key, what) in enumerate((("arm", "|qdot| / velocity limit"), ("legs", "|tau| / effort limit"))):
+        for r, (key, what) in enumerate((("arm", "|motor speed| / velocity limit"), ("legs", "|tau| / effort limit"))):
             names, peaks, per_step = pan[key]
             a_box, a_line = axes[2 * p + r]
             a_box.boxplot([peaks[np.isfinite(peaks[:, i]), i] if np.isfinite(peaks[:, i]).any() else [np.nan]

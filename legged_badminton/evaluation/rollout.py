@@ -7,7 +7,8 @@ need; per trial it keeps the swing's errors at T (``swing_results()``) and aggre
 
     approach window  from the shuttle's launch to T (inclusive): mechanical power and racket travel (Fig. 4C)
     swing window     from the launch to T + tail: peaks of base angular velocity, arm current, joint speed and torque
-                     (Fig. 3C, 7D-F); the arm-current samples of Fig. 7D
+                     against their limits (Fig. 3C, 7D-F; in motor space, where the limits apply: the belt-driven
+                     elbow's column is its motor's); the arm-current samples of Fig. 7D
 
 A robot that falls (the env terminates it and starts a new episode) is out of its trial from that step: its data
 after the fall are NaN and a fall at or before T fails the trial. Envs that share a seed draw the same reset
@@ -23,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from legged_badminton.envs.base import mdp
 from legged_badminton.errors import ConfigError
 from legged_badminton.evaluation.metrics import mechanical_power
 from legged_badminton.evaluation.protocol import SuiteProtocol, nominal_pool_cfg
@@ -95,8 +97,9 @@ class _RoundBuffers:
         f["current"][:, k] = env.arm_current.abs()
         f["base_w"][:, k] = torch.linalg.vector_norm(env.base_ang_vel_w, dim=-1)
         f["ee_step"][:, k] = torch.linalg.vector_norm(env.ee_pos_w - prev_ee, dim=-1)
-        self.qv[:, k] = env.joint_vel.abs() / env.actuator.velocity_limit
-        self.tq[:, k] = env.torques.abs() / env.actuator.effort_limit
+        # against the limits in motor space (the limits are the motors'; they differ from joint space on the belt)
+        self.qv[:, k] = mdp.motor_vel(env).abs() / env.actuator.velocity_limit
+        self.tq[:, k] = mdp.motor_torques(env).abs() / env.actuator.effort_limit
         self.alive[:, k] = alive
 
 

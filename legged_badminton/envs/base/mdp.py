@@ -76,9 +76,23 @@ def joint_pos_limits(env) -> torch.Tensor:
     return torch.sum((lo - env.joint_pos).clamp(min=0) + (env.joint_pos - hi).clamp(min=0), dim=1)
 
 
+def motor_torques(env) -> torch.Tensor:
+    """Motor-space torques (num_envs, A) of the last substep: what the actuator's effort limit bounds. Equal to
+    ``env.torques`` (joint space) except on a belt's driver joint, which also carries ratio x the belt motor's."""
+    return env.actuator.tau_motor
+
+
+def motor_vel(env) -> torch.Tensor:
+    """Motor-space speeds (num_envs, A) of the current joint speeds: what the actuator's velocity limit bounds.
+    Equal to ``env.joint_vel`` except on a belt-driven joint (qd_driven + ratio x qd_driver)."""
+    return env.actuator.motor_velocity(env.joint_vel)
+
+
 def joint_torque_limits(env, soft_ratio: float = 0.9) -> torch.Tensor:
-    """Torque above ``soft_ratio`` x the effort limit (a soft constraint, as in the paper)."""
-    return torch.sum((env.torques.abs() - soft_ratio * env.actuator.effort_limit).clamp(min=0), dim=1)
+    """Motor torque above ``soft_ratio`` x the effort limit (a soft constraint, as in the paper), in motor space:
+    the limit is the motor's, and the belt-driven elbow's motor torque also acts on the shoulder joint, so the
+    shoulder joint legally carries more than one motor's limit. Legs (no belt): the joint torques, unchanged."""
+    return torch.sum((motor_torques(env).abs() - soft_ratio * env.actuator.effort_limit).clamp(min=0), dim=1)
 
 
 def termination(env) -> torch.Tensor:
@@ -90,8 +104,10 @@ def base_orientation_l2(env) -> torch.Tensor:
 
 
 def joint_vel_limits(env, soft_ratio: float = 0.9) -> torch.Tensor:
-    """Joint speed above ``soft_ratio`` x the velocity limit (a soft constraint, as the paper treats velocity limits)."""
-    return torch.sum((env.joint_vel.abs() - soft_ratio * env.actuator.velocity_limit).clamp(min=0), dim=1)
+    """Motor speed above ``soft_ratio`` x the velocity limit (a soft constraint, as the paper treats velocity
+    limits), in motor space: the limit is the motor's (the DC-motor law clips with it), and the belt-driven elbow's
+    motor turns at elbow + ratio x shoulder joint speed. Legs (no belt): the joint speeds, unchanged."""
+    return torch.sum((motor_vel(env).abs() - soft_ratio * env.actuator.velocity_limit).clamp(min=0), dim=1)
 
 
 def link_z_acc_l2(env, bodies: list[str] | None = None) -> torch.Tensor:
