@@ -79,7 +79,8 @@ def test_regularization_terms():
                joint_pos=torch.tensor([[1.2, 0.0, -1.5], [0.0, 0.0, 0.0]]),
                soft_joint_limits=torch.tensor([[-1.0, 1.0]] * 3),
                actuator=SimpleNamespace(effort_limit=torch.tensor([2.0, 2.0, 2.0]),
-                                        velocity_limit=torch.tensor([10.0, 10.0, 10.0])),
+                                        velocity_limit=torch.tensor([10.0, 10.0, 10.0]),
+                                        tau_motor=tau, motor_velocity=lambda v: v),  # no belt: motor = joint
                terminated=torch.tensor([False, True]))
     assert mdp.torques_l2(env).tolist() == pytest.approx([5.0, 9.0])
     assert mdp.joint_acc_l2(env).tolist() == pytest.approx([(1 / 0.01) ** 2, (1 / 0.01) ** 2])
