@@ -238,14 +238,15 @@ def main(argv=None):
     cfg.num_envs, cfg.torch_compile_mode = args.num_envs, args.compile_mode
     env = spec.env_class(cfg, device=args.device)
     out = bench_stages(env, args.steps)
-    import torch._dynamo  # noqa: F401  (its counters say whether Inductor skipped a stage's CUDA graph)
+    from torch._dynamo.utils import counters  # whether Inductor skipped a stage's CUDA graph
+
 
     out["kernels"] = top_kernels(env, 10, args.kernels) if args.kernels else []
     card = torch.cuda.get_device_name(0) if args.device.startswith("cuda") else platform.processor() or "cpu"
     out.update({"task": args.task, "card": card, "date": datetime.date.today().isoformat(),
                 "torch_compiled": bool(getattr(env, "torch_compiled", False)), "compile_mode": args.compile_mode,
                 "cuda_graphs": bool(getattr(env, "cuda_graphs", False)),
-                "cudagraph_skips": int(torch._dynamo.utils.counters["inductor"]["cudagraph_skips"])})
+                "cudagraph_skips": int(counters["inductor"]["cudagraph_skips"])})
     print(f"\n{args.task}, {args.num_envs} envs on {card}: {out['step_ms']:.2f} ms per step, "
           f"{out['env_steps_per_s']:,.0f} env-steps/s (compiled stages: {out['torch_compiled']}, mode "
           f"{args.compile_mode}, CUDA graphs: {out['cuda_graphs']}, stages skipped by them: {out['cudagraph_skips']})\n")

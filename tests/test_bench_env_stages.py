@@ -48,3 +48,16 @@ def test_the_phases_add_up_to_the_step_and_the_env_is_restored():
     env.torch_compiled = False
     env.step(torch.zeros(2, env.num_actions))
     env.close()
+
+
+def test_the_cli_writes_its_json(tmp_path):
+    """main() end to end (it once shadowed ``torch`` with a local import and failed only after the timing)."""
+    import json
+
+    bench = load_benchmark("bench_env_stages")
+    out = tmp_path / "stages.json"
+    bench.main(["--task", "anymal_reach", "--num_envs", "2", "--steps", "2", "--kernels", "0", "--device", "cpu",
+                "--json", str(out)])
+    data = json.loads(out.read_text())
+    assert data["task"] == "anymal_reach" and data["compile_mode"] == "default" and data["cudagraph_skips"] == 0
+    assert data["step_ms"] > 0 and not data["cuda_graphs"]
