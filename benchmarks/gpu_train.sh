@@ -2,7 +2,8 @@
 # One GPU training call of a task within a wall-clock budget, then the project's evaluation.
 #   [COMPILE_MODE=reduce-overhead] bash benchmarks/gpu_train.sh TASK OUT_DIR BUDGET_S [RESUME_LOGS_ROOT] [EVAL_STEPS]
 # Leaves in OUT_DIR: the newest checkpoint, the TensorBoard events file, train.log (MuJoCo-Warp's per-step overflow
-# warnings filtered), eval.json. With RESUME_LOGS_ROOT (a logs root holding <task>/<run>/model_N.pt, or the word
+# warnings filtered), eval.json. EVAL_STEPS=0 skips the evaluations (about 110 s of a call on an H100: a call that
+# another training call follows on the same machine). With RESUME_LOGS_ROOT (a logs root holding <task>/<run>/model_N.pt, or the word
 # `committed` for resources/policies/<task>/) it resumes. Evaluating
 # 4096 envs costs about 0.1 s per step and command on an H100 (docs/gpu_runbook.md).
 set -u
@@ -27,14 +28,16 @@ echo "train exit ${PIPESTATUS[0]} after $(( $(date +%s) - START )) s" | tee -a "
 RUN=$(ls -td "$LOGS"/"$TASK"/*/ | head -1)
 CKPT=$(ls "$RUN"/model_*.pt | sed 's/.*model_\([0-9]*\)\.pt/\1 &/' | sort -n | tail -1 | cut -d' ' -f2)
 cp "$CKPT" "$OUT/"; cp "$RUN"/events.out.tfevents.* "$OUT/"
-if [ "$TASK" = anymal_locomotion ]; then  # velocity tracking, command by command (no swings to evaluate)
+if [ "$EVAL_STEPS" = 0 ]; then echo "gpu_train: evaluations skipped (EVAL_STEPS=0)"
+elif [ "$TASK" = anymal_locomotion ]; then  # velocity tracking, command by command (no swings to evaluate)
   PYTHONUNBUFFERED=1 python benchmarks/eval_locomotion.py --task "$TASK" --logs_root "$LOGS" --num_envs 1024 \
     --json "$OUT/eval.json" 2>&1 | grep -v "iterations limit reached\|To disable the print warning" | tail -12
 else
 PYTHONUNBUFFERED=1 python -m legged_badminton.evaluate --task "$TASK" --logs_root "$LOGS" --num_envs 4096 \
   --steps "$EVAL_STEPS" --seed 7 ${COMPILE_MODE:+--compile_mode "$COMPILE_MODE"} --out "$OUT/eval.json" 2> "$OUT/eval.log" | tail -30
 fi
-if [ "$TASK" != anymal_reach ] && [ "$TASK" != anymal_locomotion ]; then  # tasks with shuttles: Level I with the ground-truth command too
+# tasks with shuttles: Level I with the ground-truth command too
+if [ "$EVAL_STEPS" != 0 ] && [ "$TASK" != anymal_reach ] && [ "$TASK" != anymal_locomotion ]; then
   PYTHONUNBUFFERED=1 python -m legged_badminton.evaluate --task "$TASK" --logs_root "$LOGS" --num_envs 4096 \
     --steps "$EVAL_STEPS" --seed 7 ${COMPILE_MODE:+--compile_mode "$COMPILE_MODE"} --ground_truth_command --out "$OUT/eval_level1.json" 2>> "$OUT/eval.log" | tail -30
 fi
