@@ -91,6 +91,8 @@ def evaluate_policy(env, policy, num_steps: int, on_step=None) -> dict:
         out["command_lead_time_mean"] = _mean(lead)
         out["command_never_valid_rate"] = _mean(lead == 0)
         out["reach_by_start_distance"] = reach_by_distance(r["start_distance"], e, radius, lead_time=lead)
+        level2 = "success_rate_level2" in out
+        out["service_area"] = service_area_summary(r["target_pos"], e, radius, pe if level2 else None)
     if limit is not None:
         out["arm_current_over_limit_rate"] = over / max(steps_counted, 1)
     # per episode begun (every env starts one, every ended one is followed by another): of the episodes that ended
@@ -99,6 +101,18 @@ def evaluate_policy(env, policy, num_steps: int, on_step=None) -> dict:
     out.update({"episodes_ended": episodes, "episodes_begun": begun, "falls": terminated,
                 "fall_rate": terminated / begun,
                 "steps": num_steps, "num_envs": env.num_envs})
+    return out
+
+
+def service_area_summary(target_pos: torch.Tensor, error: torch.Tensor, radius: float, perception_error=None) -> dict:
+    """Success of the swings whose target lies over the robot's service area (court frame; issue 11's Level I
+    criterion is on these), and their share of all swings; with ``perception_error``, Level II on them too."""
+    from legged_badminton.envs.badminton.court import in_service_area
+
+    m = in_service_area(target_pos)
+    out = {"swings": int(m.sum()), "share_of_swings": _mean(m), "success_rate": _mean(error[m] < radius)}
+    if perception_error is not None:
+        out["success_rate_level2"] = _mean(error[m] + perception_error[m] < radius)
     return out
 
 

@@ -109,7 +109,24 @@ def test_evaluation_reports_the_reach_by_the_targets_distance_from_the_base():
     # the reach task's command is valid from the moment a target is drawn: 5 steps before each swing
     assert out["command_lead_time_mean"] == pytest.approx(0.05) and out["command_never_valid_rate"] == 0.0
     assert all(r["lead_time_mean"] == pytest.approx(0.05) for r in out["reach_by_start_distance"])
+    # the box targets lie around the court centre: all over the service area
+    assert out["service_area"]["swings"] == 4 and out["service_area"]["share_of_swings"] == 1.0
+    assert out["service_area"]["success_rate"] == out["success_rate"] and "success_rate_level2" not in out["service_area"]
     env.close()
+
+
+def test_service_area_summary_counts_only_the_targets_over_it():
+    from legged_badminton.envs.badminton import court
+    from legged_badminton.evaluate import service_area_summary
+
+    # inside; behind the back boundary; beside the singles side line; on the short service line (a border: inside)
+    targets = torch.tensor([[0.0, 0.0, 1.5], [court.BACK_X - 0.1, 0.0, 1.5], [0.0, court.SINGLES_HALF_WIDTH + 0.1, 1.5],
+                            [court.SHORT_SERVICE_X, 1.0, 1.5]])
+    err = torch.tensor([0.05, 0.01, 0.02, 0.2])
+    out = service_area_summary(targets, err, 0.1, perception_error=torch.tensor([0.04, 0.0, 0.0, 0.0]))
+    assert out == {"swings": 2, "share_of_swings": 0.5, "success_rate": 0.5, "success_rate_level2": 0.5}
+    out = service_area_summary(targets, err, 0.1, perception_error=torch.tensor([0.06, 0.0, 0.0, 0.0]))
+    assert out["success_rate_level2"] == 0.0 and "success_rate_level2" not in service_area_summary(targets, err, 0.1)
 
 
 def test_episode_sums_and_timeouts():

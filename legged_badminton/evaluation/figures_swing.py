@@ -14,12 +14,6 @@ from legged_badminton.evaluation import metrics, plots
 from legged_badminton.evaluation.regions import DIRECTIONS, direction_of
 
 
-def in_service_area(points: np.ndarray) -> np.ndarray:
-    x0, x1, y0, y1 = court.SERVICE_AREA
-    p = np.asarray(points)
-    return (p[:, 0] >= x0) & (p[:, 0] <= x1) & (p[:, 1] >= y0) & (p[:, 1] <= y1)
-
-
 def success(run, level: str, radius: float) -> np.ndarray:
     """Per trial: Level I, the sweet spot within ``radius`` of the target at T; Level II, the sweet-spot error plus
     the perception error at T within ``radius`` (no estimate: failure). A fall at or before T fails both."""
@@ -55,7 +49,7 @@ def fig3a(gt_run, ekf_run, cells: np.ndarray, radius: float, label: str):
         out[f"level_{level}"] = {
             "command": "ground truth" if level == "I" else "perceived (EKF)",
             "overall": metrics.rate_summary(ok),
-            "service_area": metrics.rate_summary(ok[in_service_area(pts)]),
+            "service_area": metrics.rate_summary(ok[court.in_service_area(np.asarray(pts))]),
             "fall_rate": metrics.rate_summary(run.trials["fell"].astype(bool)),
             "cells": cell_rows,
         }

@@ -21,6 +21,14 @@ OPPONENT_BACK_X = NET_X + HALF_LENGTH
 SERVICE_AREA = (BACK_X, SHORT_SERVICE_X, -SINGLES_HALF_WIDTH, SINGLES_HALF_WIDTH)
 
 
+def in_service_area(points):
+    """Per point (court frame, (..., >= 2): x, y first), whether it lies over the robot's service area, borders
+    included; numpy arrays or torch tensors."""
+    x0, x1, y0, y1 = SERVICE_AREA
+    x, y = points[..., 0], points[..., 1]
+    return (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+
+
 def court_lines() -> list[tuple[tuple[float, float], tuple[float, float]]]:
     """Floor line segments ((x0, y0), (x1, y1)) of the whole court (both halves, doubles and singles), for drawing."""
     xs = (BACK_X, OPPONENT_BACK_X)
