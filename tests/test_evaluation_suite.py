@@ -58,6 +58,22 @@ def test_counts_and_costs_are_reported(suite):
     assert res["totals"]["env_steps"] == sum(r["env_steps"] for r in runs.values())
 
 
+def test_the_landing_grid_is_recorded(suite):
+    _, res = suite
+    pr = res["protocol"]
+    assert pr["grid_of"] == "landing" and pr["grid"]["cell_is"] == "landing location"
+    assert pr["grid"]["interception_minus_cell_xy_m"] == pytest.approx([0.758, 0.0], abs=2e-3)
+    assert pr["grid"]["cells_intercepted_beyond_net"] == 0 and pr["grid"]["cells_skipped"] == 0
+    (off,) = res["runs"]["main/grid/native"]["offsets"]
+    assert res["runs"]["main/grid/native"]["grid_of"] == "landing"
+    assert off["interception_minus_point_xy_m"] == pytest.approx(pr["grid"]["interception_minus_cell_xy_m"], abs=1e-4)
+    assert res["runs"]["main/sweep/ground_truth"]["grid_of"] == "interception"  # Fig. 3C: targets at the centre
+    f = res["figures"]
+    assert f["fig3a"]["grid_of"] == f["fig4ab"]["grid_of"] == f["fig3b"]["grid_of"] == "landing"
+    for run in f["fig3b"]["runs"].values():  # by landing distance; the interception points lie 0.76 m ahead
+        assert [r["interception_distance_m"] for r in run["longitudinal"]] == pytest.approx([0.758, 1.258], abs=2e-3)
+
+
 def test_fig3_metrics(suite):
     _, res = suite
     f = res["figures"]
@@ -89,9 +105,11 @@ def test_fig4_metrics(suite):
         assert set(m["regions"]) == {"a", "b", "c"} and len(m["cells"]) == 2
         assert 0.0 <= m["overall"]["no_estimate_rate"] <= 1.0
     for m in f["fig4c"]["policies"].values():
-        assert m["excluded_zero_distance"] == 1  # the centre cell: zero target distance (paper)
+        # the landing grid (the default): the centre cell's shuttle is intercepted ~0.76 m ahead of the robot's
+        # start, so no target is at zero distance (an interception grid excludes the centre cell, as the paper does)
+        assert m["excluded_zero_distance"] == 0
         phi = m["phi_per_target_distance_W_per_m"]
-        assert phi["n"] + phi["n_missing"] == 2 and phi["n"] <= 1
+        assert phi["n"] + phi["n_missing"] == 2 and phi["n"] <= 2
         assert m["phi_per_racket_travel_W_per_m"]["n"] + m["phi_per_racket_travel_W_per_m"]["n_missing"] == 2
 
 

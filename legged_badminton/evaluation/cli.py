@@ -49,6 +49,9 @@ def make_parser():
                    help="policies without a run get untrained networks (smoke tests; labelled UNTRAINED)")
     add_flag(p, "--scenarios", default=",".join(FIGURES), help=f"comma list of figures (default all: {FIGURES})")
     add_flag(p, "--trials_per_cell", type=int, help="grid trials per cell, at least (default 100; paper 1650)")
+    add_flag(p, "--grid_of", help="what a grid cell is: 'landing' (default; the paper: the shifted nominal flight "
+                                  "lands on the cell and is intercepted ahead of it) or 'interception' (it descends "
+                                  "through the swing height above the cell)")
     add_flag(p, "--cell", type=float, help="grid spacing [m] (default 0.5)")
     add_flag(p, "--grid_x", help="LOW:HIGH cell centres along x [m] (default -3:3; write --grid_x=-3:3)")
     add_flag(p, "--grid_y", help="LOW:HIGH cell centres along y [m] (default -2.5:2.5; write --grid_y=-2.5:2.5)")
@@ -86,7 +89,8 @@ def build(args) -> tuple:
     device = resolve_device(args.device)
     protocol = SuiteProtocol(num_envs=args.num_envs or (CUDA_DEFAULTS["num_envs"] if device != "cpu" else 8))
     for name in ("trials_per_cell", "cell", "swing_height", "sweep_height", "sweep_trials", "swing_time", "tail",
-                 "pre", "value_envs", "value_steps", "value_samples", "torch_compile", "pool_trajectories", "seed"):
+                 "pre", "value_envs", "value_steps", "value_samples", "torch_compile", "pool_trajectories", "seed",
+                 "grid_of"):
         v = getattr(args, name, None)
         if v is not None:
             setattr(protocol, name, v)
@@ -107,23 +111,23 @@ def build(args) -> tuple:
 
 
 def _check_heights(plan) -> None:
-    """The nominal flight must descend through both swing heights (computed on the CPU, before any env)."""
+    """The nominal flight must descend through both swing heights and, for a landing grid, reach the floor
+    (computed on the CPU, before any env)."""
     import torch
 
-    from legged_badminton.evaluation.protocol import nominal_pool_cfg
-    from legged_badminton.perception import TrajectoryPool
+    from legged_badminton.evaluation.protocol import nominal_flight_pool
 
     cfg = plan.main_cfg
     sw = cfg.commands["swing"]
     base_h = cfg.robot.init_height if sw.base_height is None else sw.base_height
-    pool_cfg = nominal_pool_cfg(cfg.commands["shuttle"].pool)
-    pool = TrajectoryPool.generate(type(pool_cfg)(**{**pool_cfg.__dict__, "dt": cfg.sim.control_dt}))
+    pool = nominal_flight_pool(cfg)
     for name in ("swing_height", "sweep_height"):
         h = getattr(plan.protocol, name)
         _, found = pool.crossing_time(torch.zeros(1, dtype=torch.long), torch.tensor([base_h + h]))
         if not bool(found.all()):
             raise ConfigError(f"--{name}: the nominal flight (apex {float(pool.apex[0]):.2f} m) never descends "
                               f"through {h} m above the nominal base ({base_h + h:.2f} m)")
+    plan.grid_interceptions()  # a landing grid: the flight must land within the pool's samples (ConfigError)
 
 
 def main(argv=None):
@@ -139,6 +143,11 @@ def main(argv=None):
         print(f"[suite] UNTRAINED policies ({', '.join(untrained)}): the output is a smoke test, not a result")
     calls = sum(plan.calls(k) for k in plan.runs)
     steps = sum(plan.env_steps(k) for k in plan.runs)
+    g = plan.grid_record()
+    dx, dy = g["interception_minus_cell_xy_m"]
+    print(f"[suite] grid cells are {g['cell_is']}s: interception point = cell + ({dx:+.3f}, {dy:+.3f}) m; "
+          f"{g['cells_intercepted_beyond_net']} of {len(plan.protocol.cells())} cells intercepted beyond the net "
+          f"(kept: misses)")
     print(f"[suite] {len(plan.runs)} rollouts, {calls} env.step calls, {steps / 1e6:.2f} M env-steps on {device}")
     result = run_suite(plan, device, out, argv=argv, progress=not args.no_progress)
     print(f"[suite] wrote {out / 'paper_suite.json'} and {len(result['figures'])} figures "

@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from legged_badminton.evaluation import metrics, plots
-from legged_badminton.evaluation.figures_swing import per_cell
+from legged_badminton.evaluation.figures_swing import grid_of, per_cell
+from legged_badminton.evaluation.protocol import GRID_OF
 from legged_badminton.evaluation.regions import REGIONS
 
 ZERO_DISTANCE = 0.05  # m: a target this close to the robot's start is "zero target distance" (the centre cell)
@@ -23,14 +24,17 @@ def _perception_summary(err: np.ndarray) -> dict:
 
 
 def fig4ab(runs: dict, cells: np.ndarray, regions: np.ndarray):
-    """``runs``: {label: RunData} (native perception of each policy); ``regions``: the cells' labels."""
+    """``runs``: {label: RunData} (native perception of each policy); ``regions``: the cells' labels (those of the
+    cells' interception points, suite._regions). Per cell: the landing location or the interception point
+    (``meta["grid_of"]``)."""
+    kind = grid_of(*runs.values())
     out, grids, region_rows = {}, {}, {}
     for label, run in runs.items():
         t = run.trials
         keep = ~t["fell"].astype(bool)
         err = np.where(keep, t["perception_error"], np.nan)
         err_alive = t["perception_error"][keep]
-        pts = t["point"]
+        pts = t["cell"]
         cell_rows = per_cell(pts, cells, err, lambda e: _perception_summary(e[~np.isnan(e)]))
         cell_region = {(round(float(c[0]), 6), round(float(c[1]), 6)): r for c, r in zip(cells, regions)}
         trial_region = np.array([cell_region.get((round(float(x), 6), round(float(y), 6)), "") for x, y in pts])
@@ -42,10 +46,11 @@ def fig4ab(runs: dict, cells: np.ndarray, regions: np.ndarray):
 
     def plot(path):
         plots.court_heatmaps(path, grids, key="mean", vmin=0.0, vmax=vmax, cbar="perception error at T [m]",
-                             fmt="{:.2f}", title="Fig. 4A: perception error at the desired contact time",
-                             regions=(cells, regions), region_plot=region_rows)
+                             fmt="{:.2f}", title=f"Fig. 4A: perception error at the desired contact time, by "
+                             f"shuttle {GRID_OF[kind]}", regions=(cells, regions), region_plot=region_rows,
+                             axis=GRID_OF[kind])
 
-    return {"policies": out}, plot
+    return {"policies": out, "grid_of": kind}, plot
 
 
 def fig4c(runs: dict):

@@ -2,6 +2,10 @@
 
 Each function takes :class:`~legged_badminton.evaluation.rollout.RunData` and returns the figure's metrics (a JSON
 dict) and a plot callable ``plot(path)``.
+
+The grid figures are by *cell* (``trials["cell"]``): the landing location of the shifted nominal flight as in the
+paper, or the interception point (``meta["grid_of"]``; see protocol.py). Success is measured against the swing's
+actual target, the interception point (``trials["point"]``); the service-area rate selects trials by cell.
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ import numpy as np
 from legged_badminton.envs.badminton import court
 from legged_badminton.envs.badminton.deflection import NOMINAL_INCOMING
 from legged_badminton.evaluation import metrics, plots
+from legged_badminton.evaluation.protocol import GRID_OF
 from legged_badminton.evaluation.regions import DIRECTIONS, direction_of
 
 
@@ -32,12 +37,23 @@ def per_cell(points: np.ndarray, cells: np.ndarray, values: np.ndarray, summariz
     return out
 
 
+def grid_of(*runs) -> str:
+    """What the runs' grid cells are ("landing" or "interception"); runs of one figure must agree."""
+    kinds = {r.meta["grid_of"] for r in runs if r is not None}
+    if len(kinds) != 1:
+        raise ValueError(f"grid runs of one figure disagree on what a cell is: {sorted(kinds)}")
+    return kinds.pop()
+
+
 # ------------------------------------------------------------------------------------------------ Fig. 3A
 def fig3a(gt_run, ekf_run, cells: np.ndarray, radius: float, label: str):
-    out, grids = {"radius_m": radius}, {}
+    """Success rate per cell (the landing location, as the paper's figure, or the interception point) and over the
+    cells above the robot's service area."""
+    kind = grid_of(gt_run, ekf_run)
+    out, grids = {"radius_m": radius, "grid_of": kind}, {}
     for level, run in (("I", gt_run), ("II", ekf_run)):
         ok = success(run, level, radius)
-        pts = run.trials["point"]
+        pts = run.trials["cell"]
         cell_rows = per_cell(pts, cells, ok, metrics.rate_summary)
         err = run.trials["position_error"] + (run.trials["perception_error"] if level == "II" else 0.0)
         for row, c in zip(cell_rows, cells):
@@ -57,32 +73,40 @@ def fig3a(gt_run, ekf_run, cells: np.ndarray, radius: float, label: str):
     return out, lambda path: plots.court_heatmaps(
         path, {f"Level {k}: {'ground-truth command' if k == 'I' else '+ perception error'}": v
                for k, v in grids.items()},
-        key="rate", vmin=0.0, vmax=1.0, cbar="success rate", fmt="{:.2f}",
-        title=f"Fig. 3A: success rate (sweet spot within {radius:.2f} m at T), {label}")
+        key="rate", vmin=0.0, vmax=1.0, cbar="success rate", fmt="{:.2f}", axis=GRID_OF[kind],
+        title=f"Fig. 3A: success rate (sweet spot within {radius:.2f} m at T) by shuttle {GRID_OF[kind]}, {label}")
 
 
 # ------------------------------------------------------------------------------------------------ Fig. 3B
 def fig3b(runs: dict):
-    """Velocity error at T against the target's distance from the court centre, per direction, for each run
-    ({label: RunData})."""
+    """Velocity error at T against the distance from the court centre, per direction, for each run
+    ({label: RunData}).
+
+    Directions and distances are the *cell*'s (the grid's own axes: with a landing grid, the landing location's
+    distance from the court centre, the paper's grid); each row also gives the mean distance of its interception
+    points (``interception_distance_m``), which with a landing grid lie ~0.76 m further toward the net."""
+    kind = grid_of(*runs.values())
     out, curves = {}, {}
     for label, run in runs.items():
         t = run.trials
-        pts = t["point"]
+        pts = t["cell"]
         keep = ~t["fell"].astype(bool)
         dirs = direction_of(pts)
         dist = np.linalg.norm(pts, axis=1)
+        hit = np.linalg.norm(np.asarray(t["point"], dtype=np.float64), axis=1)
         res = {}
         for d in DIRECTIONS:
             on = np.array([d in x for x in dirs]) & keep
             rows = []
             for r in np.unique(np.round(dist[on], 6)):
                 sel = on & np.isclose(dist, r, atol=1e-6)
-                rows.append({"distance_m": float(r), **metrics.mean_summary(t["velocity_error"][sel])})
+                rows.append({"distance_m": float(r), "interception_distance_m": float(hit[sel].mean()),
+                             **metrics.mean_summary(t["velocity_error"][sel])})
             res[d] = rows
         out[label] = res
         curves[label] = res
-    return {"runs": out}, lambda path: plots.velocity_error_by_distance(path, curves)
+    return {"runs": out, "grid_of": kind, "distance_of": GRID_OF[kind]}, lambda path: \
+        plots.velocity_error_by_distance(path, curves, f"{GRID_OF[kind]} distance from the court centre [m]")
 
 
 # ------------------------------------------------------------------------------------------------ Fig. 3C / 3D

@@ -41,9 +41,10 @@ def _draw_court(ax) -> None:
 
 
 def court_heatmaps(path, grids: dict, key: str, vmin: float, vmax: float, cbar: str, fmt: str, title: str,
-                   regions=None, region_plot: dict | None = None) -> None:
+                   regions=None, region_plot: dict | None = None, axis: str | None = None) -> None:
     """One court panel per entry of ``grids`` ({label: [{x, y, key...}]}); optionally the region labels of the
-    cells and a panel of per-region means (``region_plot``: {label: {region: {mean, std}}})."""
+    cells and a panel of per-region means (``region_plot``: {label: {region: {mean, std}}}); ``axis`` names what
+    the cells' x, y are (e.g. "landing location") on the axis labels."""
     n = len(grids) + (1 if region_plot else 0)
     fig, axes = _subplots(1, n, figsize=(5.0 * n, 4.6), squeeze=False)
     axes = axes[0]
@@ -59,6 +60,9 @@ def court_heatmaps(path, grids: dict, key: str, vmin: float, vmax: float, cbar: 
         edges = lambda u: np.append(u - cell / 2, u[-1] + cell / 2)  # noqa: E731
         im = ax.pcolormesh(edges(ux), edges(uy), np.ma.masked_invalid(grid), cmap="viridis", vmin=vmin, vmax=vmax)
         _draw_court(ax)
+        if axis:
+            ax.set_xlabel(f"{axis} x toward the net [m]")
+            ax.set_ylabel(f"{axis} y [m]")
         if len(rows) <= 200:
             for x, y, v in zip(xs, ys, vals):
                 if np.isfinite(v):
@@ -85,14 +89,15 @@ def court_heatmaps(path, grids: dict, key: str, vmin: float, vmax: float, cbar: 
     save_figure(fig, path)
 
 
-def velocity_error_by_distance(path, curves: dict) -> None:
+def velocity_error_by_distance(path, curves: dict,
+                               xlabel: str = "target distance from the court centre [m]") -> None:
     fig, axes = _subplots(1, len(curves), figsize=(5.2 * len(curves), 3.8), squeeze=False)
     for ax, (label, dirs) in zip(axes[0], curves.items()):
         for d, rows in dirs.items():
             if rows:
                 ax.errorbar([r["distance_m"] for r in rows], [r["mean"] for r in rows],
                             yerr=[r["std"] for r in rows], marker="o", capsize=3, label=d)
-        ax.set_xlabel("target distance from the court centre [m]")
+        ax.set_xlabel(xlabel)
         ax.set_ylabel("racket velocity error at T [m/s] (mean, std)")
         ax.set_title(label, fontsize=9)
         ax.legend(fontsize=7)

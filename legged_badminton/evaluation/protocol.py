@@ -5,7 +5,13 @@ The paper's protocol (Results; supplement "Shuttle Trajectory Sampling"; "Statis
 * the robot starts at the court centre facing the net, with perturbed initial joint configurations (the env's reset
   noise), no pushes, no observation noise (the camera keeps its perception noise model);
 * every trial is one swing: the *nominal* shuttle flight - the mean of the launch distribution - shifted
-  horizontally so that it descends through the swing height above a chosen point of the court at T;
+  horizontally (its initial position only, "the same initial velocity") and in time so that it descends through
+  the swing height at T; the grid figures (Fig. 3A/B, 4A-C, 7D-F, deflection) place it by its *landing location*,
+  as the paper does ("the initial positions were shifted such that the landing locations were distributed as in
+  the figure"): a grid cell is where the shifted flight would reach the floor, and the trial's interception point
+  is the cell plus the nominal flight's horizontal offset between its swing-height crossing and its landing
+  (:func:`landing_offset_xy`; ``grid_of="interception"`` puts the crossing on the cell instead, the suite's earlier
+  reading);
 * the racket command follows the task's rules with their nominal (mean) parameters: speed, aim point, elevation;
 * per-trial data at 100 Hz from the reset to ``tail`` after T.
 
@@ -19,11 +25,17 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import torch
 
 from legged_badminton.envs.badminton.config import with_trajectory_pool
 from legged_badminton.envs.base.config import EnvCfg, InitStateCfg
 from legged_badminton.errors import ConfigError
 from legged_badminton.evaluation.regions import grid_cells
+from legged_badminton.perception import TrajectoryPool
+from legged_badminton.perception.trajectory_pool import ShuttleTrack
+
+# what a grid cell is: where the nominal flight, shifted, lands (the paper) or descends through the swing height
+GRID_OF = {"landing": "landing location", "interception": "interception point"}
 
 
 def _speeds() -> tuple[float, ...]:
@@ -34,7 +46,10 @@ def _speeds() -> tuple[float, ...]:
 class SuiteProtocol:
     num_envs: int = 4096  # parallel trials per round (the paper trains and evaluates with 4096 envs)
     seed: int = 1
-    # Fig. 3A/B, 4, 7D-F, deflection: the grid of interception points over the robot's half (court frame, m)
+    # Fig. 3A/B, 4, 7D-F, deflection: the grid over the robot's half (court frame, m) and what its cells are:
+    # "landing" (the paper: the shifted nominal flight lands on the cell; it is intercepted landing_offset_xy ahead
+    # of it, toward the net) or "interception" (the flight descends through the swing height above the cell)
+    grid_of: str = "landing"
     trials_per_cell: int = 100  # at least; paper: 1650 (58 rounds of 4096 per policy and perception mode)
     cell: float = 0.5  # paper
     grid_x: tuple[float, float] = (-3.0, 3.0)  # back line at -3.35, net at +3.35
@@ -59,6 +74,7 @@ class SuiteProtocol:
     def validate(self) -> None:
         checks = [
             ("num_envs", isinstance(self.num_envs, int) and self.num_envs >= 1, "an integer >= 1"),
+            ("grid_of", self.grid_of in GRID_OF, " or ".join(repr(k) for k in GRID_OF)),
             ("trials_per_cell", isinstance(self.trials_per_cell, int) and self.trials_per_cell >= 1, "an integer >= 1"),
             ("swing_time", self.swing_time > 0, "> 0 s"),
             ("tail", self.tail >= 0, ">= 0 s"),
@@ -102,6 +118,54 @@ def nominal_pool_cfg(pool_cfg):
     (px, py, pz), (vx, vy, vz) = nom["p0"], nom["v0"]
     return dataclasses.replace(pool_cfg, num_trajectories=1, p0_x=(px, px), p0_y=(py, py), p0_z=(pz, pz),
                                v0_x=(vx, vx), v0_y=(vy, vy), v0_z=(vz, vz), L_range=(nom["L"], nom["L"]))
+
+
+def nominal_flight_pool(cfg: EnvCfg) -> TrajectoryPool:
+    """The nominal flight of a task as a one-trajectory pool on the CPU at the control rate (before any env)."""
+    pool_cfg = nominal_pool_cfg(cfg.commands["shuttle"].pool)
+    return TrajectoryPool.generate(dataclasses.replace(pool_cfg, dt=cfg.sim.control_dt))
+
+
+def flight_crossing_xy(pool: TrajectoryPool, idx: int, height_abs: torch.Tensor) -> torch.Tensor:
+    """(K, 2) court-frame point where the (unshifted) pool trajectory ``idx`` first descends through each absolute
+    height (K,) (0: the floor, where it lands). ConfigError where it never does within its stored samples."""
+    height_abs = torch.as_tensor(height_abs, dtype=pool.pos.dtype, device=pool.device).reshape(-1)
+    k = torch.full(height_abs.shape, idx, dtype=torch.long, device=pool.device)
+    t, found = pool.crossing_time(k, height_abs)
+    if not bool(found.all()):
+        h = float(height_abs[~found].max())
+        if h <= 0.0:
+            last = pool.pos[idx, int(pool.length[idx]) - 1]
+            raise ConfigError(f"--grid_of: 'landing' needs the nominal flight's landing point, but its stored samples "
+                              f"end at t = {float(pool.durations[idx]):.2f} s, z = {float(last[2]):.2f} m, before "
+                              f"it reaches the floor (z = 0): lengthen the trajectory pool's max_duration or use "
+                              f"--grid_of interception")
+        raise ConfigError(f"the nominal flight never descends through {h:.2f} m")
+    z = torch.zeros(k.shape[0], 3, device=pool.device, dtype=pool.pos.dtype)
+    track = ShuttleTrack(idx=k, t_launch=torch.zeros_like(t), offset=z, t_swing=t, intercept=z, intercept_vel=z)
+    return pool.lookup(track, t)[0][:, :2]
+
+
+def landing_offset_xy(pool: TrajectoryPool, idx: int, height_abs: torch.Tensor) -> torch.Tensor:
+    """(K, 2) horizontal offset of pool trajectory ``idx`` from where it lands (z = 0) to where it descends through
+    each absolute height (K,): crossing xy - landing xy. A flight shifted horizontally so that it lands on a cell is
+    intercepted at the cell plus this offset. The nominal flight (launched toward -x from the opponent's side)
+    still moves toward the robot's back line as it descends, so the offset points toward the net: about +0.76 m in
+    x, 0 in y, at the default 1.25 m above the 0.62 m base (a crossing at 1.87 m)."""
+    height_abs = torch.as_tensor(height_abs, dtype=pool.pos.dtype, device=pool.device).reshape(-1)
+    landing = flight_crossing_xy(pool, idx, torch.zeros(1, dtype=pool.pos.dtype, device=pool.device))
+    return flight_crossing_xy(pool, idx, height_abs) - landing
+
+
+def interception_xy(pool: TrajectoryPool, idx: int, cell: torch.Tensor, height_abs: torch.Tensor,
+                    grid_of: str) -> torch.Tensor:
+    """(K, 2) interception points of trials on grid cells ``cell`` (K, 2) at absolute swing heights (K,): the cell
+    itself (``grid_of="interception"``) or the cell plus :func:`landing_offset_xy` (``"landing"``)."""
+    if grid_of not in GRID_OF:
+        raise ConfigError(f"--grid_of: expected {' or '.join(repr(k) for k in GRID_OF)}, got {grid_of!r}")
+    if grid_of == "interception":
+        return cell
+    return cell + landing_offset_xy(pool, idx, height_abs).to(cell.dtype)
 
 
 def nominal_swing_params(rules) -> list[float]:

@@ -1,7 +1,9 @@
 """Rollouts of the suite: rounds of one-swing trials in lockstep, and whole episodes for the value function.
 
 A round resets every env (``env.reset_idx``), fixes each env's trial through the commands' evaluation API
-(``SwingCommand.set_scenario``: the nominal shuttle shifted onto the trial's point, the nominal racket command), and
+(``SwingCommand.set_scenario``: the nominal shuttle shifted onto the trial's point, the nominal racket command; a
+trial set by landing location is first turned into its interception point, ``protocol.interception_xy`` on the
+env's own copy of the nominal flight), and
 steps the deterministic policy for one trial (reset -> T + tail). Per step it records on the device what the figures
 need; per trial it keeps the swing's errors at T (``swing_results()``) and aggregates over the trial's windows:
 
@@ -27,20 +29,28 @@ import torch
 from legged_badminton.envs.base import mdp
 from legged_badminton.errors import ConfigError
 from legged_badminton.evaluation.metrics import mechanical_power
-from legged_badminton.evaluation.protocol import SuiteProtocol, nominal_pool_cfg
+from legged_badminton.evaluation.protocol import (GRID_OF, SuiteProtocol, flight_crossing_xy, interception_xy,
+                                                  landing_offset_xy, nominal_pool_cfg)
 from legged_badminton.perception import TrajectoryPool
-from legged_badminton.perception.trajectory_pool import ShuttleTrack
 
 ARM_GROUP = "arm"  # the actuator group of the arm (Fig. 7D-E); the other groups are the legs (Fig. 7F)
 
 
 @dataclass
 class TrialSet:
-    """K trials: interception point (court frame x, y), swing height above the nominal base, rule parameters."""
+    """K trials: a court point (court frame x, y), swing height above the nominal base, rule parameters; ``grid_of``
+    says what the point is: the interception point itself, or the landing location of the shifted nominal flight
+    (the trial is intercepted at ``protocol.interception_xy`` of it)."""
 
     point: np.ndarray  # (K, 2)
     height: np.ndarray  # (K,)
     params: np.ndarray  # (K, 4): speed, aim x, aim y, elevation [rad]
+    grid_of: str = "interception"  # a key of protocol.GRID_OF
+
+    def __post_init__(self):
+        if self.grid_of not in GRID_OF:
+            raise ConfigError(f"TrialSet.grid_of: expected {' or '.join(repr(k) for k in GRID_OF)}, "
+                              f"got {self.grid_of!r}")
 
     def __len__(self) -> int:
         return int(self.point.shape[0])
@@ -48,7 +58,11 @@ class TrialSet:
 
 @dataclass
 class RunData:
-    """One policy on one trial set: per-trial columns, per-trial time series, per-step means, and what they mean."""
+    """One policy on one trial set: per-trial columns, per-trial time series, per-step means, and what they mean.
+
+    ``trials["cell"]``: the trial set's point (the grid cell: a landing location or an interception point, as
+    ``meta["grid_of"]`` says); ``trials["point"]``: the interception point the shuttle was placed on (court frame
+    x, y; the same as the cell for ``grid_of="interception"``)."""
 
     trials: dict[str, np.ndarray]
     series: dict[str, np.ndarray]  # (K, steps)
@@ -69,14 +83,21 @@ def add_nominal_trajectory(env) -> int:
 
 def nominal_crossing_xy(env, idx: int, height_abs: torch.Tensor) -> torch.Tensor:
     """(K, 2) court-frame point where the (unshifted) nominal flight descends through each absolute height."""
-    pool = env.command("shuttle").pool
-    k = torch.full(height_abs.shape, idx, dtype=torch.long, device=env.device)
-    t, found = pool.crossing_time(k, height_abs)
-    if not bool(found.all()):
-        raise ConfigError(f"the nominal flight never descends through {float(height_abs.max()):.2f} m")
-    z = torch.zeros(k.shape[0], 3, device=env.device)
-    track = ShuttleTrack(idx=k, t_launch=torch.zeros_like(t), offset=z, t_swing=t, intercept=z, intercept_vel=z)
-    return pool.lookup(track, t)[0][:, :2]
+    return flight_crossing_xy(env.command("shuttle").pool, idx, height_abs)
+
+
+def trial_offsets(env, trials: TrialSet, idx: int) -> list[dict]:
+    """Per distinct swing height of ``trials``: the interception point minus the trial's point (landing_offset_xy
+    on the env's nominal flight for a landing grid; zero otherwise), for the record."""
+    out = []
+    base = env.command("swing").base_height
+    for h in np.unique(np.round(trials.height, 6)):
+        off = [0.0, 0.0]
+        if trials.grid_of == "landing":
+            ha = torch.tensor([base + float(h)], device=env.device)
+            off = [float(v) for v in landing_offset_xy(env.command("shuttle").pool, idx, ha)[0]]
+        out.append({"height_above_base_m": float(h), "interception_minus_point_xy_m": off})
+    return out
 
 
 class _RoundBuffers:
@@ -116,7 +137,9 @@ def _start_round(env, trials: TrialSet, sel: np.ndarray, t_step: int, nominal_id
     point, height, params = (torch.as_tensor(a[sel], dtype=torch.float32, device=dev)
                              for a in (trials.point, trials.height, trials.params))
     env.reset_idx(torch.arange(n, device=dev))
-    shift = point - nominal_crossing_xy(env, nominal_idx, swing.base_height + height)
+    height_abs = swing.base_height + height
+    point = interception_xy(shuttle.pool, nominal_idx, point, height_abs, trials.grid_of)
+    shift = point - nominal_crossing_xy(env, nominal_idx, height_abs)
     swing.set_scenario(torch.ones(n, dtype=torch.bool, device=dev), torch.full((n,), t_step, device=dev), height,
                        params, torch.full((n,), nominal_idx, device=dev), shift)
     env._compute_observations()  # the reset above happened outside env.step: observe the fixed trial
@@ -125,7 +148,7 @@ def _start_round(env, trials: TrialSet, sel: np.ndarray, t_step: int, nominal_id
     cpos = cpos.clone()
     cpos[:, :2] -= origin[:, :2]  # court frame: horizontally from the env origin, heights absolute (as the swings')
     q = cquat.mean(0)
-    return {"target": swing.cur.pos.clone(), "t_launch": shuttle.cur.t_launch.clone(),
+    return {"target": swing.cur.pos.clone(), "point": point.clone(), "t_launch": shuttle.cur.t_launch.clone(),
             "start_xy": (env.base_pos[:, :2] - origin[:, :2]).clone(),
             "camera": {"pos": cpos.mean(0).tolist(), "quat": (q / q.norm()).tolist()}}
 
@@ -201,7 +224,7 @@ def run_trials(env, actor, trials: TrialSet, protocol: SuiteProtocol, nominal_id
         camera = camera or start["camera"]
         buf, at_t = _step_round(env, actor, start, steps, t_step, progress)
         agg, ser = _aggregate(env, buf, start, t_step)
-        for name, v in {**agg, **_swing_columns(at_t, n, dev)}.items():
+        for name, v in {**agg, "point": start["point"], **_swing_columns(at_t, n, dev)}.items():
             cols.setdefault(name, []).append(v[:used].cpu().numpy())
         for name, v in ser.items():
             series.setdefault(name, []).append(v[:used].cpu().numpy())
@@ -210,7 +233,7 @@ def run_trials(env, actor, trials: TrialSet, protocol: SuiteProtocol, nominal_id
         sums["joint_torque"] += (buf.tq[:used] * a[..., None]).sum(0)
         count += a.sum(0)
     trial_cols = {k: np.concatenate(v) for k, v in cols.items()}
-    trial_cols.update(point=trials.point, height=trials.height, params=trials.params)
+    trial_cols.update(cell=trials.point, height=trials.height, params=trials.params)
     groups = env.actuator_groups
     arm = [i for i, j in enumerate(env.joint_names)
            if ARM_GROUP in groups and any(re.fullmatch(p, j) for p in groups[ARM_GROUP].joint_names)]
@@ -221,6 +244,7 @@ def run_trials(env, actor, trials: TrialSet, protocol: SuiteProtocol, nominal_id
         "leg_joints": [i for i in range(env.num_actions) if i not in arm], "camera_start": camera,
         "env_steps": rounds * steps * n, "env_step_calls": rounds * steps, "rounds": rounds,
         "wall_s": time.time() - t0, "num_envs": n,
+        "grid_of": trials.grid_of, "offsets": trial_offsets(env, trials, nominal_idx),
     }
     c = count.clamp_min(1)[:, None]
     return RunData(trials=trial_cols, series={k: np.concatenate(v) for k, v in series.items()},

@@ -1,9 +1,10 @@
 """The paper suite: which rollouts each figure needs, running them (one env per policy and perception mode, the
 fewest builds), and turning them into the metrics JSON and the PNGs.
 
-Rollouts (``RunKey``): ``grid`` (one swing per trial on every cell of the court grid), ``sweep`` (the commanded-
-speed sweep at the court centre), ``value`` (the task's own episodes, critic value and rewards). ``perception``:
-``native`` (the policy's own task: EKF command, or ground truth for the gt_perception baseline) or
+Rollouts (``RunKey``): ``grid`` (one swing per trial on every cell of the court grid; a cell is the shifted nominal
+flight's landing location, as in the paper, or its interception point: ``SuiteProtocol.grid_of``), ``sweep`` (the
+commanded-speed sweep at the court centre), ``value`` (the task's own episodes, critic value and rewards).
+``perception``: ``native`` (the policy's own task: EKF command, or ground truth for the gt_perception baseline) or
 ``ground_truth`` (Level I of our policy).
 """
 
@@ -24,7 +25,9 @@ from legged_badminton.evaluation import figures_training as ft
 from legged_badminton.evaluation import training_curves
 from legged_badminton.evaluation.output import jsonable, write_json
 from legged_badminton.evaluation.policies import PolicySpec, load_policy
-from legged_badminton.evaluation.protocol import (SuiteProtocol, check_badminton, nominal_launch, nominal_swing_params,
+from legged_badminton.envs.badminton import court
+from legged_badminton.evaluation.protocol import (GRID_OF, SuiteProtocol, check_badminton, interception_xy,
+                                                  nominal_flight_pool, nominal_launch, nominal_swing_params,
                                                   trial_env_cfg, value_env_cfg)
 from legged_badminton.evaluation.regions import court_regions
 from legged_badminton.evaluation.rollout import TrialSet, add_nominal_trajectory, run_trials, run_value
@@ -75,13 +78,19 @@ def needed_runs(figures, policies: list[str]) -> list[RunKey]:
 
 # ------------------------------------------------------------------------------------------------ trials
 def grid_trials(protocol: SuiteProtocol, params: list[float]) -> TrialSet:
-    """Every cell ``trials_per_cell`` times at least, rounds filled: floor(rounds x num_envs / cells) per cell."""
+    """Every cell ``trials_per_cell`` times at least, rounds filled: floor(rounds x num_envs / cells) per cell.
+
+    The trials' points are the cells, of the protocol's ``grid_of``: with "landing" (the paper) the rollout
+    intercepts each ``landing_offset_xy`` (about +0.76 m in x) ahead of its cell. Every cell is kept, also those
+    whose interception point lies beyond the net (the cells at x > NET_X - offset: the robot cannot reach past its
+    own half and these count as misses) or beyond the side lines: one horizontal shift of a flight that crosses
+    both heights (checked before any env is built) cannot break a trial, so no cell is ever skipped."""
     cells = protocol.cells()
     rounds = math.ceil(len(cells) * protocol.trials_per_cell / protocol.num_envs)
     per_cell = rounds * protocol.num_envs // len(cells)
     point = np.repeat(cells, per_cell, axis=0)
     return TrialSet(point=point, height=np.full(len(point), protocol.swing_height),
-                    params=np.tile(np.asarray(params, dtype=np.float64), (len(point), 1)))
+                    params=np.tile(np.asarray(params, dtype=np.float64), (len(point), 1)), grid_of=protocol.grid_of)
 
 
 def sweep_trials(protocol: SuiteProtocol, params: list[float]) -> TrialSet:
@@ -107,6 +116,28 @@ class Plan:
         self.grid = grid_trials(protocol, self.params)
         self.sweep = sweep_trials(protocol, self.params)
         _, self.trial_steps = protocol.trial_steps(self.dt)
+
+    def grid_interceptions(self) -> np.ndarray:
+        """(cells, 2) interception point of each grid cell on the CPU copy of the main task's nominal flight (the
+        rollouts compute them again on each env's own copy: the same flight)."""
+        cfg, cells = self.main_cfg, self.protocol.cells()
+        sw = cfg.commands["swing"]
+        base_h = cfg.robot.init_height if sw.base_height is None else sw.base_height
+        c = torch.as_tensor(cells, dtype=torch.float32)
+        h = torch.full((len(cells),), base_h + self.protocol.swing_height)
+        return interception_xy(nominal_flight_pool(cfg), 0, c, h, self.protocol.grid_of).double().numpy()
+
+    def grid_record(self) -> dict:
+        """What the JSON says about the grid: what a cell is, the interception offset, the cells intercepted beyond
+        the net or the singles side lines (kept: misses where the robot cannot reach), and the skipped ones (none)."""
+        cells = self.protocol.cells()
+        pts = self.grid_interceptions()
+        off = (pts - cells).mean(0) if len(cells) else np.zeros(2)
+        return {"grid_of": self.protocol.grid_of, "cell_is": GRID_OF[self.protocol.grid_of],
+                "interception_minus_cell_xy_m": [float(v) for v in off],
+                "cells_intercepted_beyond_net": int((pts[:, 0] > court.NET_X).sum()),
+                "cells_intercepted_outside_singles": int((np.abs(pts[:, 1]) > court.SINGLES_HALF_WIDTH).sum()),
+                "cells_skipped": 0}
 
     def value_steps(self, policy: str) -> int:
         cfg = get_task(self.specs[policy].task).env_cfg()
@@ -166,19 +197,33 @@ def execute(plan: Plan, device: str, progress=None) -> tuple[dict, dict]:
 
 # ------------------------------------------------------------------------------------------------ figures
 def _regions(plan: Plan, run) -> tuple[np.ndarray, dict]:
-    """The court regions of the grid's cells, seen from the camera at the trial start (mean pose)."""
+    """The court regions of the grid's cells, seen from the camera at the trial start (mean pose): the region of a
+    cell is that of its *interception point* (whether the camera sees the shuttle there), labelled by the cell."""
     from legged_badminton.perception.camera import CameraConfig, CameraModel
 
     cfg = plan.main_cfg
     sh, sw = cfg.commands["shuttle"], cfg.commands["swing"]
     base_h = cfg.robot.init_height if sw.base_height is None else sw.base_height
     cells = plan.protocol.cells()
-    pts = np.concatenate([cells, np.full((len(cells), 1), base_h + plan.protocol.swing_height)], axis=1)
+    xy = _cell_interceptions(run, cells)
+    pts = np.concatenate([xy, np.full((len(cells), 1), base_h + plan.protocol.swing_height)], axis=1)
     cam = run.meta["camera_start"]
     model = CameraModel(CameraConfig(hfov_deg=sh.camera_hfov_deg, vfov_deg=sh.camera_vfov_deg))
     labels = court_regions(pts, np.array(cam["pos"]), np.array(cam["quat"]), model)
     return labels, {"camera_start_court_frame": cam, "interception_height_m": base_h + plan.protocol.swing_height,
+                    "grid_of": run.meta["grid_of"], "labelled_by": "the interception point of each cell",
                     "cells": {lab: int((labels == lab).sum()) for lab in ("a", "b", "c")}}
+
+
+def _cell_interceptions(run, cells: np.ndarray) -> np.ndarray:
+    """(cells, 2) the interception point the run placed on each cell (its first trial's)."""
+    out = np.array(cells, dtype=np.float64)
+    cell, point = run.trials["cell"], run.trials["point"]
+    for i, c in enumerate(cells):
+        sel = np.flatnonzero(np.all(np.isclose(cell, c[None, :], atol=1e-6), axis=1))
+        if sel.size:
+            out[i] = point[sel[0]]
+    return out
 
 
 def figures(plan: Plan, data: dict, extra: dict, out_dir) -> dict:
@@ -256,6 +301,7 @@ def run_suite(plan: Plan, device: str, out_dir, argv=None, progress=True) -> dic
                          "untrained": s.untrained} for n, s in plan.specs.items()},
         "protocol": {**asdict(plan.protocol),
                      "cells": len(plan.protocol.cells()),
+                     "grid": plan.grid_record(),
                      "grid_trials_per_cell": len(plan.grid) // len(plan.protocol.cells()),
                      "sweep_trials_per_speed": len(plan.sweep) // len(plan.protocol.speeds),
                      "nominal_launch": nominal_launch(plan.main_cfg.commands["shuttle"].pool),
@@ -264,7 +310,8 @@ def run_suite(plan: Plan, device: str, out_dir, argv=None, progress=True) -> dic
                      "swing_step": plan.protocol.trial_steps(plan.dt)[0], "steps_per_trial": plan.trial_steps,
                      "control_dt": plan.dt},
         "runs": {k.label: {**{m: v for m, v in (d["meta"] if isinstance(d, dict) else d.meta).items()
-                              if m in ("env_steps", "env_step_calls", "rounds", "wall_s", "num_envs")},
+                              if m in ("env_steps", "env_step_calls", "rounds", "wall_s", "num_envs", "grid_of",
+                                       "offsets")},
                            **({"trials": len(d)} if not isinstance(d, dict) else {})} for k, d in data.items()},
         "env_build_s": extra["build_s"],
         "totals": {"env_steps": sum(plan.env_steps(k) for k in plan.runs),
