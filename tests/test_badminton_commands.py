@@ -121,11 +121,11 @@ def test_interception_distribution_spans_the_supplement_launch_distribution():
         def take1(self):
             return torch.rand(n, generator=g)
 
-    shuttle.num_envs = n  # sample() works on any batch: draw n targets at once for env 0's court
+    shuttle.num_envs = n  # draw() works on any batch: n targets at once for env 0's court
     env_origins = env.env_origins
     env.env_origins = env_origins.expand(n, 3)
     try:
-        pts, _ = shuttle.sample(torch.zeros(n, dtype=torch.bool), "next", h, torch.full((n,), 5.0), _U())
+        pts = shuttle.draw(h, torch.full((n,), 5.0), _U()).intercept
     finally:
         shuttle.num_envs, env.env_origins = 1, env_origins
     court = pts - torch.cat([env_origins[:, :2], torch.zeros(1, 1)], dim=-1)

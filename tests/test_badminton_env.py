@@ -40,7 +40,8 @@ def test_shuttle_descends_through_the_true_target_at_the_swing_time_and_is_perce
     seen_estimate = torch.zeros(3, dtype=torch.bool)
     swung = 0
     for _ in range(190):
-        target, track = swing.cur.pos.clone(), shuttle.cur  # a swing step promotes the next target at its end
+        # a swing step promotes the next target at its end (in place: keep copies)
+        target, track = swing.cur.pos.clone(), shuttle.cur.clone()
         env.step(torch.zeros(3, env.num_actions))
         seen_estimate |= swing.obs_valid
         if bool(swing.swing_event.any()):

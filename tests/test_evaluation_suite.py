@@ -165,7 +165,7 @@ def test_set_scenario_places_the_nominal_flight_on_the_cell_at_T(trial_env):
     torch.testing.assert_close(torch.linalg.vector_norm(swing.cur.vel, dim=-1), params[:, 0])
     assert bool(shuttle.cur.t_launch.lt(0).all())  # T (0.2 s) is shorter than the flight: launched before the reset
     assert bool(swing.obs_valid.all())  # ground truth: the command is visible once launched
-    track = shuttle.cur
+    track = shuttle.cur.clone()  # the swing step promotes the next shuttle into this track (in place)
     for k in range(t_step):
         env.step(torch.zeros(2, env.num_actions))
         assert bool(swing.swing_event.all()) == (k + 1 == t_step)

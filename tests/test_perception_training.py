@@ -69,7 +69,7 @@ def _run(n, steps, ang_speed=0.0, seed=0):
         t = torch.full((n,), k * DT)
         out = perc.step(t, cam_p, cam_q, ang, lambda tt: pool.lookup(track, tt), track.intercept, track.intercept_vel,
                         track.t_swing, tag, torch.rand(n, 4, generator=g))
-        log.append((out, perc.estimate))
+        log.append((out, perc.estimate.clone()))  # the estimate is updated in place
     return track, perc, log
 
 

@@ -181,7 +181,7 @@ class ConstraintManager:
         over = self.values - self._limits
         hinge = torch.relu(over) / self._scales
         indicator = (over > 0).float()
-        self.costs = torch.where(self._is_hinge, hinge, indicator)
+        self.costs.copy_(torch.where(self._is_hinge, hinge, indicator))  # in place: CUDA graphs keep addresses
         return self.costs
 
     def log_dict(self, valid: torch.Tensor | None = None) -> dict[str, torch.Tensor]:

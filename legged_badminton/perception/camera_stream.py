@@ -9,7 +9,8 @@ training env does the same with what this stream delivers (see ``perception/trai
 
 Frames wait in a ring buffer of ``depth`` slots (enough for the longest latency), indexed by frame number, with
 whatever the caller records at the shutter (measurement, flags, the true shuttle state for the linearised
-interception). Everything is a fixed-shape tensor operation selected by masks: no host reads, compile-friendly.
+interception). Everything is a fixed-shape tensor operation selected by masks: no host reads, compile-friendly, and
+the stream's tensors are updated in place (CUDA graphs keep addresses: envs/base/compile.py).
 """
 
 from __future__ import annotations
@@ -66,10 +67,10 @@ class CameraStream:
     def reset(self, mask: torch.Tensor, u: torch.Tensor) -> None:
         """New episode (clock at 0) where ``mask``: random phase and latency from ``u`` (N, 2) U[0, 1)."""
         lo, hi = self.config.latency
-        self.phase = torch.where(mask, u[:, 0] / self.config.fps, self.phase)
-        self.latency = torch.where(mask, lo + (hi - lo) * u[:, 1], self.latency)
-        self.next_frame = self.next_frame.masked_fill(mask, 0)
-        self.next_delivery = self.next_delivery.masked_fill(mask, 0)
+        self.phase.copy_(torch.where(mask, u[:, 0] / self.config.fps, self.phase))
+        self.latency.copy_(torch.where(mask, lo + (hi - lo) * u[:, 1], self.latency))
+        self.next_frame.masked_fill_(mask, 0)
+        self.next_delivery.masked_fill_(mask, 0)
 
     def frame_time(self, k: torch.Tensor) -> torch.Tensor:
         return self.phase + k.float() / self.config.fps
@@ -82,10 +83,10 @@ class CameraStream:
     def record(self, mask: torch.Tensor, t_shutter: torch.Tensor, **values: torch.Tensor) -> None:
         """Store the frame of :meth:`shutter` where ``mask`` (its fields by name) and advance the frame counter."""
         slot = self.next_frame % self.depth
-        self.t_shutter = self._write(self.t_shutter, slot, mask, t_shutter)
+        self._write(self.t_shutter, slot, mask, t_shutter)
         for name, v in values.items():
-            self.fields[name] = self._write(self.fields[name], slot, mask, v)
-        self.next_frame = self.next_frame + mask.long()
+            self._write(self.fields[name], slot, mask, v)
+        self.next_frame.add_(mask.long())
 
     def deliver(self, t_now: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
         """The oldest frame whose measurement is available at ``t_now``: (mask, shutter time, fields), and the
@@ -95,10 +96,11 @@ class CameraStream:
         t = self.t_shutter[self._rows, slot]
         due = (k < self.next_frame) & (t + self.latency <= t_now)
         out = {name: buf[self._rows, slot] for name, buf in self.fields.items()}
-        self.next_delivery = k + due.long()
+        self.next_delivery.add_(due.long())
         return due, t, out
 
-    def _write(self, buf: torch.Tensor, slot: torch.Tensor, mask: torch.Tensor, value: torch.Tensor) -> torch.Tensor:
+    def _write(self, buf: torch.Tensor, slot: torch.Tensor, mask: torch.Tensor, value: torch.Tensor) -> None:
+        """``value`` into the ``slot`` column of ``buf`` where ``mask``, in place."""
         sel = torch.nn.functional.one_hot(slot, self.depth).bool() & mask[:, None]  # (N, depth)
         sel = sel.view(*sel.shape, *([1] * (buf.dim() - 2)))
-        return torch.where(sel, value.unsqueeze(1).to(buf.dtype), buf)
+        buf.copy_(torch.where(sel, value.unsqueeze(1).to(buf.dtype), buf))

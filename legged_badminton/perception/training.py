@@ -25,6 +25,7 @@ What the robot would perceive of the true shuttle, with the deployment's own fil
 from __future__ import annotations
 
 import math
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -48,14 +49,22 @@ class PerceptionStep:
 
     @classmethod
     def empty(cls, n: int, device) -> "PerceptionStep":
-        f = torch.zeros(n, dtype=torch.bool, device=device)
-        return cls(f, torch.zeros(n, 3, device=device), f, f, f)
+        """Nothing seen; each field its own buffer (a holder updates them in place: :meth:`copy_`)."""
+        def flag():
+            return torch.zeros(n, dtype=torch.bool, device=device)
+        return cls(flag(), torch.zeros(n, 3, device=device), flag(), flag(), flag())
 
-    def cleared(self, mask: torch.Tensor) -> "PerceptionStep":
-        """This step with the rows of ``mask`` emptied (envs that were just reset have seen nothing yet)."""
-        keep = ~mask
-        return PerceptionStep(self.detected & keep, self.p_cam_meas * keep.unsqueeze(-1), self.in_fov & keep,
-                              self.delivered & keep, self.delivered_in_fov & keep)
+    def copy_(self, other: "PerceptionStep") -> None:
+        """Take ``other``'s values into this step's tensors (in place: CUDA graphs keep addresses)."""
+        for f in dataclasses.fields(self):
+            getattr(self, f.name).copy_(getattr(other, f.name))
+
+    def clear(self, mask: torch.Tensor) -> None:
+        """Empty the rows of ``mask``, in place (envs that were just reset have seen nothing yet)."""
+        for f in dataclasses.fields(self):
+            t = getattr(self, f.name)
+            keep = ~mask.view(-1, *([1] * (t.dim() - 1)))
+            t.copy_(t & keep if t.dtype == torch.bool else t * keep)
 
 
 @dataclass
@@ -67,6 +76,10 @@ class InterceptionEstimate:
     v_in: torch.Tensor  # (N, 3) estimated shuttle velocity at the crossing
     time: torch.Tensor  # (N,) estimated crossing time
     valid: torch.Tensor  # (N,) an estimate exists (fresh, or held)
+
+    def clone(self) -> "InterceptionEstimate":
+        """A copy (the perception updates its estimate in place: keep a step's with this)."""
+        return InterceptionEstimate(**{f.name: getattr(self, f.name).clone() for f in dataclasses.fields(self)})
 
 
 class SimulatedPerception:
@@ -86,9 +99,9 @@ class SimulatedPerception:
             self.stream.add_field(name, shape, dtype)
         self.min_updates, self.hold_time = min_updates, hold_time
         n, dev = num_envs, self.device
-        z3 = torch.zeros(n, 3, device=dev)
-        self.estimate = InterceptionEstimate(z3, z3, z3, torch.zeros(n, device=dev),
-                                             torch.zeros(n, dtype=torch.bool, device=dev))
+        # the state below is updated in place (CUDA graphs keep addresses: envs/base/compile.py)
+        self.estimate = InterceptionEstimate(*(torch.zeros(n, 3, device=dev) for _ in range(3)),
+                                             torch.zeros(n, device=dev), torch.zeros(n, dtype=torch.bool, device=dev))
         self.t_fed = torch.zeros(n, device=dev)  # time of the last frame given to the filter
         self.last_seen = torch.full((n,), -math.inf, device=dev)  # shutter time of the last used detection
         self.in_fov = torch.zeros(n, dtype=torch.bool, device=dev)
@@ -96,14 +109,14 @@ class SimulatedPerception:
     def reset(self, mask: torch.Tensor, u: torch.Tensor) -> None:
         """Episode start (clock at 0) where ``mask``; ``u`` (N, 2) U[0, 1) for the frame phase and the latency."""
         self.stream.reset(mask, u)
-        self.t_fed = self.t_fed.masked_fill(mask, 0.0)
-        self.in_fov = self.in_fov & ~mask
+        self.t_fed.masked_fill_(mask, 0.0)
+        self.in_fov.masked_fill_(mask, False)
         self.new_target(mask)
 
     def new_target(self, mask: torch.Tensor) -> None:
         self.ekf.reset(mask)
-        self.last_seen = self.last_seen.masked_fill(mask, -math.inf)
-        self.estimate.valid = self.estimate.valid & ~mask
+        self.last_seen.masked_fill_(mask, -math.inf)
+        self.estimate.valid.masked_fill_(mask, False)
 
     def step(self, t_now: torch.Tensor, cam_pos: torch.Tensor, cam_quat: torch.Tensor, cam_ang_vel: torch.Tensor,
              shuttle_at: Callable, target_pos: torch.Tensor, target_vel: torch.Tensor, target_time: torch.Tensor,
@@ -120,24 +133,26 @@ class SimulatedPerception:
         meas = torch.nan_to_num(meas)
         z = self.camera.to_world(meas, cam_pos, cam_quat)
         self.stream.record(due, t_f, z=z, p_cam=meas, detected=det, in_fov=in_fov, p_true=p, v_true=v, tag=tag)
-        self.in_fov = torch.where(due, in_fov, self.in_fov)
+        self.in_fov.copy_(torch.where(due, in_fov, self.in_fov))
         # 2. the frame whose measurement is available now, to the filter at its shutter time
         arrived, t_s, fr = self.stream.deliver(t_now)
         arrived = arrived & (fr["tag"] == tag)
         detected = arrived & fr["detected"]
-        self.t_fed = torch.where(arrived, t_s, self.t_fed)
+        self.t_fed.copy_(torch.where(arrived, t_s, self.t_fed))
         info = self.ekf.step(self.t_fed, fr["z"], detected)
         used = detected & (info.accepted | info.started | info.pending)
-        self.last_seen = torch.where(used, self.t_fed, self.last_seen)
+        self.last_seen.copy_(torch.where(used, self.t_fed, self.last_seen))
         # 3. the interception estimate at the filter's time, fresh where the filter moved and is trusted
         fresh = arrived & self.ekf.tracking & (self.ekf.num_updates >= self.min_updates)
         new = self._interception(fr["p_true"], fr["v_true"], target_pos, target_vel, target_time)
         held = self.estimate.valid & (t_now - self.last_seen <= self.hold_time)
         e = self.estimate
         f1 = fresh.unsqueeze(-1)
-        self.estimate = InterceptionEstimate(
-            point=torch.where(f1, new.point, e.point), point_at_T=torch.where(f1, new.point_at_T, e.point_at_T),
-            v_in=torch.where(f1, new.v_in, e.v_in), time=torch.where(fresh, new.time, e.time), valid=fresh | held)
+        e.point.copy_(torch.where(f1, new.point, e.point))
+        e.point_at_T.copy_(torch.where(f1, new.point_at_T, e.point_at_T))
+        e.v_in.copy_(torch.where(f1, new.v_in, e.v_in))
+        e.time.copy_(torch.where(fresh, new.time, e.time))
+        e.valid.copy_(fresh | held)
         meas_out = torch.where(detected.unsqueeze(-1), fr["p_cam"], torch.zeros_like(meas))
         return PerceptionStep(detected=detected, p_cam_meas=meas_out, in_fov=self.in_fov, delivered=arrived,
                               delivered_in_fov=arrived & fr["in_fov"])

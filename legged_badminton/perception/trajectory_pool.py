@@ -74,6 +74,10 @@ class ShuttleTrack:
     intercept: torch.Tensor  # (N, 3) shuttle position at t_swing (the interception target)
     intercept_vel: torch.Tensor  # (N, 3) shuttle velocity at t_swing
 
+    def clone(self) -> "ShuttleTrack":
+        """A copy (the shuttle command updates its tracks in place: keep one across steps with this)."""
+        return ShuttleTrack(**{k: v.clone() for k, v in vars(self).items()})
+
 
 @dataclass
 class TrajectoryPool:

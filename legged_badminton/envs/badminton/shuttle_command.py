@@ -123,6 +123,13 @@ class ShuttleCommand(CommandTerm):
     def sample(self, mask: torch.Tensor, which: str, height: torch.Tensor, swing_time: torch.Tensor, rng):
         """A shuttle for the ``which`` slot ("current"/"next") where ``mask``: descending through ``height`` at
         ``swing_time`` in the env's court frame. Returns the interception point and the shuttle velocity there."""
+        tr = self.draw(height, swing_time, rng)
+        self._select(mask, tr, self.cur if which == "current" else self.nxt)
+        return tr.intercept, tr.intercept_vel
+
+    def draw(self, height: torch.Tensor, swing_time: torch.Tensor, rng) -> ShuttleTrack:
+        """A new track per row (any batch of ``num_envs`` rows against ``env.env_origins``), stored nowhere: a pool
+        trajectory that descends through ``height`` at ``swing_time`` in the row's court frame."""
         env = self.env
         m = self._apex_sorted.shape[0]  # the training trajectories (evaluation may append others: add_trajectories)
         count = m - torch.searchsorted(self._apex_sorted, height + self.cfg.apex_margin, right=True)
@@ -134,27 +141,21 @@ class ShuttleCommand(CommandTerm):
                           intercept=offset, intercept_vel=offset)
         p, v, _ = self.pool.lookup(tr, swing_time)
         tr.intercept, tr.intercept_vel = p, v
-        slot = self.cur if which == "current" else self.nxt
-        new = self._select(mask, tr, slot)
-        if which == "current":
-            self.cur = new
-        else:
-            self.nxt = new
-        return p, v
+        return tr
 
     @staticmethod
-    def _select(mask: torch.Tensor, new: ShuttleTrack, old: ShuttleTrack) -> ShuttleTrack:
-        out = {}
+    def _select(mask: torch.Tensor, new: ShuttleTrack, dst: ShuttleTrack) -> None:
+        """``dst`` takes ``new`` where ``mask``, in place (the term's state keeps its tensors: CUDA graphs keep
+        addresses, envs/base/compile.py)."""
         for f in _TRACK_FIELDS:
-            a, b = getattr(new, f), getattr(old, f)
-            out[f] = torch.where(mask.view(-1, *([1] * (a.dim() - 1))), a, b)
-        return ShuttleTrack(**out)
+            a, b = getattr(new, f), getattr(dst, f)
+            b.copy_(torch.where(mask.view(-1, *([1] * (a.dim() - 1))), a, b))
 
     def promote(self, mask: torch.Tensor) -> None:
         """The next shuttle becomes the current one; the next slot is parked until the swing command draws again."""
-        self.cur = self._select(mask, self.nxt, self.cur)
-        self.nxt = self._select(mask, self._empty_track(), self.nxt)
-        self.tag = self.tag + mask.long()
+        self._select(mask, self.nxt, self.cur)
+        self._select(mask, self._empty_track(), self.nxt)
+        self.tag.add_(mask.long())
         self.perception.new_target(mask)
 
     def estimate(self):
@@ -174,12 +175,13 @@ class ShuttleCommand(CommandTerm):
     def reset(self, mask: torch.Tensor, rng) -> None:
         if self._grid is None:
             raise ConfigError(f"commands.{self.name}: no swing command uses it as its source (it has no heights)")
-        self.tag = self.tag.masked_fill(mask, 0)
+        self.tag.masked_fill_(mask, 0)
         self.perception.reset(mask, rng.take(2))
         # park both slots until the swing command draws (a standing env keeps them: never launched)
         far = self._empty_track()
-        self.cur, self.nxt = self._select(mask, far, self.cur), self._select(mask, far, self.nxt)
-        self.last = self.last.cleared(mask)
+        self._select(mask, far, self.cur)
+        self._select(mask, far, self.nxt)
+        self.last.clear(mask)
 
     def update(self, rng) -> None:
         cam_pos, cam_quat, cam_ang_vel = self.camera_pose()
@@ -188,9 +190,9 @@ class ShuttleCommand(CommandTerm):
         def shuttle_at(t):
             return self.pool.lookup(cur, t)
 
-        self.last = self.perception.step(self.time, cam_pos, cam_quat, cam_ang_vel, shuttle_at, cur.intercept,
-                                         cur.intercept_vel, cur.t_swing, self.tag, rng.take(4))
-        self.shuttle_pos = self.pool.lookup(cur, self.time)[0]
+        self.last.copy_(self.perception.step(self.time, cam_pos, cam_quat, cam_ang_vel, shuttle_at, cur.intercept,
+                                             cur.intercept_vel, cur.t_swing, self.tag, rng.take(4)))
+        self.shuttle_pos.copy_(self.pool.lookup(cur, self.time)[0])
 
     def camera_pose(self):
         """Optical-frame pose of the camera site (world) and its angular velocity (that of its body)."""
@@ -305,7 +307,9 @@ class ShuttleCommand(CommandTerm):
     # court). Training never calls these; they overwrite the current shuttle after the term's own draw.
     def add_trajectories(self, pool: TrajectoryPool) -> torch.Tensor:
         """Append the trajectories of ``pool`` (generated with this pool's dt and duration) and return their pool
-        indices. The training draws keep using the original trajectories (those tabulated by ``prepare``)."""
+        indices. The training draws keep using the original trajectories (those tabulated by ``prepare``). The pool
+        grows (new tensors): call it right after the env is built, before its first step (the stages are compiled
+        and, under CUDA graphs, their static tensors marked, at the first steps)."""
         mine = self.pool
         if pool.pos.shape[1:] != mine.pos.shape[1:] or pool.dt != mine.dt:
             raise ConfigError(f"commands.{self.name}.add_trajectories: expected trajectories of {mine.pos.shape[1]} "
@@ -332,5 +336,5 @@ class ShuttleCommand(CommandTerm):
                              intercept=offset, intercept_vel=offset)
         p, v, _ = self.pool.lookup(track, swing_time)
         track.intercept, track.intercept_vel = p, v
-        self.cur = self._select(mask, track, self.cur)
+        self._select(mask, track, self.cur)
         return p, v

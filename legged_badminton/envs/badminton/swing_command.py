@@ -109,7 +109,8 @@ class SwingCommandCfg(CommandTermCfg):
 
 
 class _Slot:
-    """One target (current or next) per env: all (N, ...) tensors, updated out of place under masks."""
+    """One target (current or next) per env: all (N, ...) tensors, updated in place under masks (the term's state
+    keeps its tensors: CUDA graphs keep addresses, envs/base/compile.py)."""
 
     def __init__(self, n: int, device):
         f = dict(device=device)
@@ -131,7 +132,7 @@ class _Slot:
                 continue
             old = getattr(self, k)
             m = mask.view(-1, *([1] * (old.dim() - 1)))
-            setattr(self, k, torch.where(m, new, old))
+            old.copy_(torch.where(m, new, old))
 
 
 def swing_rule(point_w: torch.Tensor, v_in: torch.Tensor, params: torch.Tensor, court_origin: torch.Tensor):
@@ -171,17 +172,18 @@ class SwingCommand(CommandTerm):
             ("first", cfg.first_swing_s), ("interval", cfg.swing_interval_s), ("box_x", cfg.box.x),
             ("box_y", cfg.box.y))}
         self._box_v_in = torch.tensor(cfg.box.incoming_velocity, device=dev).expand(n, 3)
-        # this step's swing: event mask and the racket's state against the true target (rewards, evaluation)
+        # this step's swing: event mask and the racket's state against the true target (rewards, evaluation); each
+        # its own buffer, updated in place (copies of the targets and the racket at the step, not aliases)
         self.swing_event = torch.zeros(n, dtype=torch.bool, device=dev)
-        z3 = torch.zeros(n, 3, device=dev)
-        self.swing_target_pos, self.swing_target_vel, self.swing_target_normal, self.swing_v_in = z3, z3, z3, z3
-        self.swing_ee_pos, self.swing_ee_vel, self.swing_ee_normal = z3, z3, z3
+        self.swing_target_pos, self.swing_target_vel, self.swing_target_normal, self.swing_v_in = (
+            torch.zeros(n, 3, device=dev) for _ in range(4))
+        self.swing_ee_pos, self.swing_ee_vel, self.swing_ee_normal = (torch.zeros(n, 3, device=dev) for _ in range(3))
         self.swing_pos_error = torch.zeros(n, device=dev)
         self.swing_vel_error = torch.zeros(n, device=dev)
         self.swing_normal_cos = torch.zeros(n, device=dev)
         self.swing_perception_error = torch.zeros(n, device=dev)
         # what the actor is told (world frame; time until T [s]; valid)
-        self.obs_pos, self.obs_vel, self.obs_normal = z3, z3, z3
+        self.obs_pos, self.obs_vel, self.obs_normal = (torch.zeros(n, 3, device=dev) for _ in range(3))
         self.obs_time = torch.zeros(n, device=dev)
         self.obs_valid = torch.zeros(n, dtype=torch.bool, device=dev)
 
@@ -222,10 +224,11 @@ class SwingCommand(CommandTerm):
         cfg = self.cfg
         u = rng.take(3)
         standing = u[:, 0] < cfg.standing_ratio
-        self.standing = torch.where(mask, standing, self.standing)
-        self.remaining = torch.where(mask, torch.where(standing, 0.0, float(cfg.targets_per_episode)), self.remaining)
-        self.swing_count = self.swing_count.masked_fill(mask, 0)
-        self.swing_event = self.swing_event & ~mask
+        self.standing.copy_(torch.where(mask, standing, self.standing))
+        self.remaining.copy_(torch.where(mask, torch.where(standing, 0.0, float(cfg.targets_per_episode)),
+                                         self.remaining))
+        self.swing_count.masked_fill_(mask, 0)
+        self.swing_event.masked_fill_(mask, False)
         first = self._steps("first", u[:, 1])
         second = first + self._steps("interval", u[:, 2])
         self.cur.assign(mask, {"active": ~standing})
@@ -237,20 +240,24 @@ class SwingCommand(CommandTerm):
 
     def update(self, rng) -> None:
         env = self.env
-        event = self.cur.active & (self.steps == self.cur.step)
-        self.swing_event = event
+        self.swing_event.copy_(self.cur.active & (self.steps == self.cur.step))
+        event = self.swing_event
         # the racket against the true target at T (before the next target is promoted)
         ee_normal = racket_normal(env)
-        self.swing_target_pos, self.swing_target_vel = self.cur.pos, self.cur.vel
-        self.swing_target_normal, self.swing_v_in = self.cur.normal, self.cur.v_in
-        self.swing_ee_pos, self.swing_ee_vel, self.swing_ee_normal = env.ee_pos_w, env.ee_vel_w, ee_normal
-        self.swing_pos_error = torch.linalg.vector_norm(env.ee_pos_w - self.cur.pos, dim=-1)
-        self.swing_vel_error = torch.linalg.vector_norm(env.ee_vel_w - self.cur.vel, dim=-1)
-        self.swing_normal_cos = (ee_normal * self.cur.normal).sum(-1)
-        self.swing_perception_error = self._perception_error()
+        self.swing_target_pos.copy_(self.cur.pos)
+        self.swing_target_vel.copy_(self.cur.vel)
+        self.swing_target_normal.copy_(self.cur.normal)
+        self.swing_v_in.copy_(self.cur.v_in)
+        self.swing_ee_pos.copy_(env.ee_pos_w)
+        self.swing_ee_vel.copy_(env.ee_vel_w)
+        self.swing_ee_normal.copy_(ee_normal)
+        self.swing_pos_error.copy_(torch.linalg.vector_norm(env.ee_pos_w - self.cur.pos, dim=-1))
+        self.swing_vel_error.copy_(torch.linalg.vector_norm(env.ee_vel_w - self.cur.vel, dim=-1))
+        self.swing_normal_cos.copy_((ee_normal * self.cur.normal).sum(-1))
+        self.swing_perception_error.copy_(self._perception_error())
         # promote: the next target becomes the current one; a new next one is drawn while targets remain
-        self.remaining = self.remaining - event.float()
-        self.swing_count = self.swing_count + event.long()
+        self.remaining.sub_(event.float())
+        self.swing_count.add_(event.long())
         self.cur.assign(event, self.nxt)
         if self.source is not None:
             self.source.promote(event)
@@ -280,11 +287,11 @@ class SwingCommand(CommandTerm):
             vel, normal = swing_rule(est.point, est.v_in, self.cur.params, self.env.env_origins)
             pos, t = est.point, est.time - self.time
         v1 = visible.unsqueeze(-1)
-        self.obs_pos = torch.where(v1, pos, 0.0)
-        self.obs_vel = torch.where(v1, vel, 0.0)
-        self.obs_normal = torch.where(v1, normal, 0.0)
-        self.obs_time = torch.where(visible, t.clamp_min(0.0), 0.0)
-        self.obs_valid = visible
+        self.obs_pos.copy_(torch.where(v1, pos, 0.0))
+        self.obs_vel.copy_(torch.where(v1, vel, 0.0))
+        self.obs_normal.copy_(torch.where(v1, normal, 0.0))
+        self.obs_time.copy_(torch.where(visible, t.clamp_min(0.0), 0.0))
+        self.obs_valid.copy_(visible)
 
     # ---------------------------------------------------------------------------------------------- reading
     @property
@@ -372,8 +379,8 @@ class SwingCommand(CommandTerm):
         vel, normal = swing_rule(pos, v_in, params, self.env.env_origins)
         self.cur.assign(mask, {"active": torch.ones_like(mask), "step": step, "pos": pos, "v_in": v_in,
                                "params": params, "vel": vel, "normal": normal})
-        self.standing = self.standing & ~mask
-        self.remaining = torch.where(mask, self.remaining.clamp_min(1.0), self.remaining)
+        self.standing.masked_fill_(mask, False)
+        self.remaining.copy_(torch.where(mask, self.remaining.clamp_min(1.0), self.remaining))
         self._refresh_observed()
 
 

@@ -8,8 +8,10 @@ A command term owns its targets and their life cycle, selected by mask over all 
     debug_vis(...)     what playback draws for it (see legged_badminton.viewer)
 
 Random numbers come from ``rng.take(k)`` (the env's seeded block, utils/random.py), never from a private generator,
-and nothing reads the host, so the env's compiled stages trace through the terms. Observation and reward functions
-read a term through the env: ``env.command("swing")``.
+and nothing reads the host, so the env's compiled stages trace through the terms. A term's state tensors are updated
+in place (``x.copy_(torch.where(mask, new, x))``, never ``self.x = ...``): under CUDA graphs a rebound tensor would
+live in the graph's output memory (envs/base/compile.py). Observation and reward functions read a term through the
+env: ``env.command("swing")``.
 
 The manager also keeps the commands' clock (``steps`` since each env's last reset, advanced before the terms update;
 ``time`` = steps x control dt): schedules are on this clock rather than on ``episode_length_buf``, which rsl-rl
@@ -91,12 +93,12 @@ class CommandManager:
         return name in self.terms
 
     def reset(self, mask: torch.Tensor, rng) -> None:
-        self.steps = self.steps.masked_fill(mask, 0)
+        self.steps.masked_fill_(mask, 0)  # in place, as all the terms' state: CUDA graphs keep addresses
         for term in self.terms.values():
             term.reset(mask, rng)
 
     def update(self, rng) -> None:
-        self.steps = self.steps + 1
+        self.steps.add_(1)
         for term in self.terms.values():
             term.update(rng)
 

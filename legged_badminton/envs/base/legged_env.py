@@ -154,6 +154,26 @@ class LeggedEnv:
             setattr(self, f"_probe_{key}_body", torch.as_tensor(bidx, dtype=torch.long, device=dev))
             setattr(self, f"_probe_{key}_pts", torch.as_tensor(pts, **f32))
         self._sites_t = {k: (b, torch.as_tensor(tf, **f32)) for k, (b, tf) in self._sites.items()}
+        self._build_state_views()
+
+    def _build_state_views(self) -> None:
+        """The derived state that ``_refresh`` updates: views of the Newton state (made once: the state views never
+        move) and buffers for what is computed from it. Stages update persistent tensors in place (compile.py)."""
+        n, f32 = self.num_envs, dict(dtype=torch.float32, device=self.device)
+        # actuated coordinates: a view where contiguous, else a buffer the refresh gathers into
+        self._gather_joints = not (isinstance(self._q_sel, slice) and isinstance(self._qd_sel, slice))
+        self.joint_pos = self.joint_q_all[:, self._q_sel]
+        self.joint_vel = self.joint_qd_all[:, self._qd_sel]
+        bq, bqd = self.body_q[:, self.base_body], self.body_qd[:, self.base_body]
+        self.base_pos, self.base_quat = bq[:, :3], bq[:, 3:7]
+        self.base_lin_vel_w, self.base_ang_vel_w = bqd[:, :3], bqd[:, 3:6]
+        self.base_lin_vel, self.base_ang_vel, self.projected_gravity = (torch.zeros(n, 3, **f32) for _ in range(3))
+        self.torques = self.actuator.tau_joint
+        self.arm_current = self.actuator.current
+        for key in self._sites_t:
+            setattr(self, f"{key}_pos_w", torch.zeros(n, 3, **f32))
+            setattr(self, f"{key}_quat_w", torch.zeros(n, 4, **f32))
+            setattr(self, f"{key}_vel_w", torch.zeros(n, 3, **f32))
         self._refresh()
 
     def _randomize_model(self) -> None:
@@ -275,7 +295,7 @@ class LeggedEnv:
         self.obs_buf = TensorDict(obs, batch_size=[self.num_envs], device=self.device)
         self.extras = {"time_outs": self.time_out_buf.clone()}
         if self.constraint_manager is not None:
-            self.extras["costs"] = self.costs.clone() if self.cuda_graphs else self.costs
+            self.extras["costs"] = self.costs.clone()  # the env's buffer is rewritten by the next step
         if self.common_step_counter % self.cfg.log_interval == 0:
             episode = self.stats.emit()
             if episode:
@@ -314,7 +334,7 @@ class LeggedEnv:
         """Derived state, pushes, task update, terminations, rewards, costs, statistics, and the joint-state part
         of the resets. Returns the done mask, the step's stacked statistics and the random columns taken."""
         rng = self.uniforms(u)
-        self.episode_length_buf += 1
+        self.episode_length_buf.add_(1)  # method calls, not `+=` on attributes (compile.py)
         self._refresh()
         push_u = rng.take(2)  # taken every step: the block's layout must not depend on the push schedule
         if push:
@@ -326,7 +346,7 @@ class LeggedEnv:
         self.command_manager.log(stats)
         if self.constraint_manager is not None:
             # like its rewards, a diverged world's costs are meaningless (and may be NaN): drop them
-            self.costs = torch.where(self.diverged[:, None], 0.0, self.constraint_manager.compute(self))
+            self.costs.copy_(torch.where(self.diverged[:, None], 0.0, self.constraint_manager.compute(self)))
             for k, v in self.constraint_manager.log_dict(valid=~self.diverged).items():
                 if k.endswith("_max"):
                     stats.add_max(k, v)
@@ -344,23 +364,19 @@ class LeggedEnv:
 
     # ------------------------------------------------------------------------------------------------ state
     def _refresh(self) -> None:
-        """Derived quantities from the state views (no copies of the physics state)."""
-        self.joint_pos = self.joint_q_all[:, self._q_sel]
-        self.joint_vel = self.joint_qd_all[:, self._qd_sel]
-        bq = self.body_q[:, self.base_body]
-        self.base_pos, self.base_quat = bq[:, :3], bq[:, 3:7]
-        bqd = self.body_qd[:, self.base_body]
-        self.base_lin_vel_w, self.base_ang_vel_w = bqd[:, :3], bqd[:, 3:6]
-        self.base_lin_vel = quat_rotate_inv(self.base_quat, self.base_lin_vel_w)
-        self.base_ang_vel = quat_rotate_inv(self.base_quat, self.base_ang_vel_w)
-        self.projected_gravity = quat_rotate_inv(self.base_quat, self.gravity_w)
-        self.torques = self.actuator.tau_joint
-        self.arm_current = self.actuator.current
+        """Derived quantities from the state views (no copies of the physics state), into the buffers of
+        ``_build_state_views``: in place, as CUDA graphs keep addresses (compile.py)."""
+        if self._gather_joints:
+            self.joint_pos.copy_(self.joint_q_all[:, self._q_sel])
+            self.joint_vel.copy_(self.joint_qd_all[:, self._qd_sel])
+        self.base_lin_vel.copy_(quat_rotate_inv(self.base_quat, self.base_lin_vel_w))
+        self.base_ang_vel.copy_(quat_rotate_inv(self.base_quat, self.base_ang_vel_w))
+        self.projected_gravity.copy_(quat_rotate_inv(self.base_quat, self.gravity_w))
         for key in self._sites_t:
             pos, quat, vel = self.site_state(key)
-            setattr(self, f"{key}_pos_w", pos)
-            setattr(self, f"{key}_quat_w", quat)
-            setattr(self, f"{key}_vel_w", vel)
+            getattr(self, f"{key}_pos_w").copy_(pos)
+            getattr(self, f"{key}_quat_w").copy_(quat)
+            getattr(self, f"{key}_vel_w").copy_(vel)
 
     def site_state(self, key: str):
         """World position, orientation and linear velocity of a named site (``ee``, ``camera``)."""
@@ -406,14 +422,14 @@ class LeggedEnv:
         return domain_rand.push_due(self.cfg.domain_rand, self.has_floating_base, self.common_step_counter, self.dt)
 
     def _check_termination(self) -> None:
-        self.diverged = self._diverged()
-        self.terminated = (self.probe_contacts("termination") > 0) | self.diverged
+        self.diverged.copy_(self._diverged())
+        self.terminated.copy_((self.probe_contacts("termination") > 0) | self.diverged)
         if self.has_floating_base:
             h = self.base_pos[:, 2] - self.terrain_height(self.base_pos[:, :2])
-            self.terminated |= h < self.cfg.min_base_height
-            self.terminated |= self.projected_gravity[:, 2] > -0.3  # tilted beyond ~72 deg
-        self.time_out_buf = self.episode_length_buf >= self.max_episode_length
-        self.reset_buf = self.terminated | self.time_out_buf
+            self.terminated.logical_or_(h < self.cfg.min_base_height)
+            self.terminated.logical_or_(self.projected_gravity[:, 2] > -0.3)  # tilted beyond ~72 deg
+        self.time_out_buf.copy_(self.episode_length_buf >= self.max_episode_length)
+        self.reset_buf.copy_(self.terminated | self.time_out_buf)
 
     def _diverged(self) -> torch.Tensor:
         """Worlds whose physics blew up (non-finite, or joint/base speeds no robot reaches)."""
@@ -432,8 +448,8 @@ class LeggedEnv:
             r = term.func(self, **term.params) * (term.weight * self.dt)
             if term.func is not mdp.termination:  # a diverged world earns only its termination penalty
                 r = torch.where(keep, r, torch.zeros_like(r))
-            self.rew_buf += r
-            self.episode_sums[name] += r
+            self.rew_buf.add_(r)
+            self.episode_sums[name].add_(r)
 
     def _log_episodes(self, done: torch.Tensor, stats: StatBatch) -> None:
         """Episode statistics of the envs that end now (mask), into ``stats``; their sums are cleared."""

@@ -62,8 +62,9 @@ class VelocityCommand(CommandTerm):
         cmd = cmd * (u[:, 3] >= cfg.standing_ratio).unsqueeze(-1)
         interval = cfg.resample_s[0] + (cfg.resample_s[1] - cfg.resample_s[0]) * u[:, 4]
         steps = torch.round(interval / self.env.dt).long().clamp(min=1)
-        self.command = torch.where(mask.unsqueeze(-1), cmd, self.command)
-        self.next_step = torch.where(mask, self.steps + steps, self.next_step)
+        # in place: CUDA graphs keep addresses (envs/base/compile.py)
+        self.command.copy_(torch.where(mask.unsqueeze(-1), cmd, self.command))
+        self.next_step.copy_(torch.where(mask, self.steps + steps, self.next_step))
 
     def reset(self, mask: torch.Tensor, rng) -> None:
         self._draw(mask, rng)
