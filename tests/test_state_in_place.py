@@ -1,8 +1,10 @@
 """The env's torch stages update persistent state in place (envs/base/compile.py): under CUDA graphs a tensor that a
 stage rebinds would live in the graph's output memory and be overwritten by the next replay. On the CPU, identity is
 a Python property: every tensor reachable from the env keeps its object through steps, resets (timeouts,
-terminations, the public reset), pushes and swings. The rollouts' numbers are those of the code before the rule was
-enforced (hashes measured then)."""
+terminations, the public reset), pushes and swings. That the rule did not change the numbers was checked when it was
+enforced: `python tests/test_state_in_place.py` prints a digest of each rollout, and the digests of c0bc6d0 matched
+those of the code before it (6957b4e) on the dev CPU. The digests are not asserted here: bits differ between CPUs
+(vectorized reductions, FMA), and CI runs on another machine."""
 
 import dataclasses
 import hashlib
@@ -14,14 +16,7 @@ from legged_badminton.envs import get_task
 from legged_badminton.envs.badminton.config import with_trajectory_pool
 from legged_badminton.envs.base.compile import persistent_tensor_paths
 
-# sha256 (first 16 hex digits) of the eager rollout's obs/rewards/dones bytes, measured with the code before the
-# in-place rule (commit 6957b4e, on the project's x86-64 CPU machine; `python tests/test_state_in_place.py` prints them)
-REFERENCE = {
-    "anymal_badminton": "7deacba2d33ce142",
-    "anymal_reach": "606ebe05e6530518",
-    "g1_badminton": "db108bfaaa49ba1e",
-    "anymal_locomotion": "119e9d825011c73c",
-}
+TASKS = ("anymal_badminton", "anymal_locomotion", "anymal_reach", "g1_badminton")
 # what the step hands out (copies, fresh every step: the runner keeps them), not the stages' state
 OUTPUTS = ("extras.",)
 STEPS = 40
@@ -95,15 +90,14 @@ def run(task: str, compile_mode: str = "never", check_from: int = 3):
     return rows, events, offending
 
 
-@pytest.mark.parametrize("task", sorted(REFERENCE))
-def test_stages_keep_every_persistent_tensor_and_the_numbers(task):
+@pytest.mark.parametrize("task", TASKS)
+def test_stages_keep_every_persistent_tensor(task):
     rows, events, offending = run(task)
     assert events["done"] >= 3 and events["terminated"] >= 1, events  # resets were exercised, and swings
     assert events["swing"] >= 1 or task == "anymal_locomotion", events
     assert not offending, (f"{task}: persistent tensors rebound (path: first step seen), update them in place: "
                            + ", ".join(f"{p}: {i}" for p, i in sorted(offending.items())))
     assert torch.isfinite(rows).all()
-    assert digest(rows) == REFERENCE[task], f"{task}: rollout changed ({digest(rows)})"
 
 
 @pytest.mark.slow  # about 3 minutes on two cores (the three stages compiled, with and without the push)
@@ -118,7 +112,7 @@ def test_compiled_stages_keep_every_persistent_tensor():
     torch.testing.assert_close(rows[:20], eager[:20], atol=1e-4, rtol=1e-4)
 
 
-if __name__ == "__main__":  # prints the references (run with the code whose numbers they fix)
-    for name in sorted(REFERENCE):
+if __name__ == "__main__":  # digests of the rollouts: run on two commits to see whether a change moved the numbers
+    for name in TASKS:
         out, ev, bad = run(name)
         print(name, digest(out), ev, len(bad), "rebound")
