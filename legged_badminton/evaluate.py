@@ -44,9 +44,13 @@ def evaluate_policy(env, policy, num_steps: int, on_step=None) -> dict:
     valid_from = torch.full((env.num_envs,), -1, dtype=torch.long, device=env.device)
     if swing is not None:
         valid_from = torch.where(swing.obs_valid, 0, valid_from)
+    falls = FallContext(env, swing) if swing is not None else None
     for i in range(num_steps):
+        if falls is not None:
+            falls.before_step()
         obs, _, dones, extras = env.step(policy(obs))
         if swing is not None:
+            falls.after_step(i, dones, extras["time_outs"])
             xy = base_pos_court(env)
             res = swing.swing_results()
             ev = swing.swing_event
@@ -93,6 +97,8 @@ def evaluate_policy(env, policy, num_steps: int, on_step=None) -> dict:
         out["reach_by_start_distance"] = reach_by_distance(r["start_distance"], e, radius, lead_time=lead)
         level2 = "success_rate_level2" in out
         out["service_area"] = service_area_summary(r["target_pos"], e, radius, pe if level2 else None)
+    if falls is not None:
+        out["falls_context"] = falls.summary()
     if limit is not None:
         out["arm_current_over_limit_rate"] = over / max(steps_counted, 1)
     # per episode begun (every env starts one, every ended one is followed by another): of the episodes that ended
@@ -101,6 +107,61 @@ def evaluate_policy(env, policy, num_steps: int, on_step=None) -> dict:
     out.update({"episodes_ended": episodes, "episodes_begun": begun, "falls": terminated,
                 "fall_rate": terminated / begun,
                 "steps": num_steps, "num_envs": env.num_envs})
+    return out
+
+
+FALL_CONTEXT = ("since_last_swing_s", "target_distance_m", "base_speed_mps", "target_active")
+
+
+class FallContext:
+    """What the robot was doing when it fell (a termination that is not a time-out), from its state before the
+    step it fell in (the env resets it within the step): the time since its last swing in the episode, the
+    horizontal distance to the target it was going for (court frame; NaN without one), its horizontal speed."""
+
+    def __init__(self, env, swing):
+        self.env, self.swing = env, swing
+        self.last_swing = torch.full((env.num_envs,), -1, dtype=torch.long, device=env.device)
+        self.cols: dict[str, list] = {k: [] for k in FALL_CONTEXT}
+        self._before: dict[str, torch.Tensor] = {}
+
+    def before_step(self) -> None:
+        from legged_badminton.envs.badminton.court import court_origin
+        from legged_badminton.envs.base.mdp import base_pos_court
+
+        env, cur = self.env, self.swing.cur
+        active = cur.active.clone()
+        dist = torch.linalg.vector_norm((cur.pos - court_origin(env))[:, :2] - base_pos_court(env), dim=-1)
+        self._before = {"target_distance_m": torch.where(active, dist, torch.nan), "target_active": active,
+                        "base_speed_mps": torch.linalg.vector_norm(env.base_lin_vel[:, :2], dim=-1)}
+
+    def after_step(self, i: int, dones: torch.Tensor, time_outs: torch.Tensor) -> None:
+        fell = dones & ~time_outs
+        self.last_swing = torch.where(self.swing.swing_event, i, self.last_swing)
+        if bool(fell.any()):
+            since = torch.where(self.last_swing >= 0, (i - self.last_swing) * self.env.dt, torch.nan)
+            for k, v in {**self._before, "since_last_swing_s": since}.items():
+                self.cols[k].append(v[fell].float().cpu())
+        self.last_swing = torch.where(dones, -1, self.last_swing)
+
+    def summary(self) -> dict:
+        return summarize_falls({k: torch.cat(v) if v else torch.zeros(0) for k, v in self.cols.items()})
+
+
+def summarize_falls(cols: dict[str, torch.Tensor]) -> dict:
+    """Falls (terminations that are not time-outs) and what the robot was doing just before: medians of the time
+    since its last swing in the episode (falls before any swing left out), of the distance to the target it was
+    going for (falls without a target left out) and of its speed, and the share of falls with an active target."""
+    n = int(cols["target_active"].numel())
+    out = {"falls": n}
+    if n:
+        def median(x):
+            x = x[torch.isfinite(x)]
+            return float(x.median()) if x.numel() else float("nan")
+
+        out.update({"with_active_target": _mean(cols["target_active"].bool()),
+                    "since_last_swing_s_median": median(cols["since_last_swing_s"]),
+                    "target_distance_m_median": median(cols["target_distance_m"]),
+                    "base_speed_mps_median": median(cols["base_speed_mps"])})
     return out
 
 

@@ -106,6 +106,7 @@ def test_evaluation_reports_the_reach_by_the_targets_distance_from_the_base():
     assert abs(out["base_approach_mean"]) < 0.05  # zero actions for 0.05 s: the base barely moves
     # no episode ended in 12 steps: no falls of the 2 episodes begun (not 0 / 0)
     assert (out["episodes_ended"], out["episodes_begun"], out["fall_rate"]) == (0, 2, 0.0)
+    assert out["falls_context"] == {"falls": 0}
     # the reach task's command is valid from the moment a target is drawn: 5 steps before each swing
     assert out["command_lead_time_mean"] == pytest.approx(0.05) and out["command_never_valid_rate"] == 0.0
     assert all(r["lead_time_mean"] == pytest.approx(0.05) for r in out["reach_by_start_distance"])
@@ -113,6 +114,19 @@ def test_evaluation_reports_the_reach_by_the_targets_distance_from_the_base():
     assert out["service_area"]["swings"] == 4 and out["service_area"]["share_of_swings"] == 1.0
     assert out["service_area"]["success_rate"] == out["success_rate"] and "success_rate_level2" not in out["service_area"]
     env.close()
+
+
+def test_fall_context_summary():
+    from legged_badminton.evaluate import summarize_falls
+
+    nan = float("nan")
+    cols = {"since_last_swing_s": torch.tensor([0.4, nan, 0.8]), "target_distance_m": torch.tensor([2.0, 1.0, nan]),
+            "base_speed_mps": torch.tensor([1.0, 0.2, 0.6]), "target_active": torch.tensor([True, True, False])}
+    out = summarize_falls(cols)
+    # medians over the finite values: the fall before any swing and the one without a target are left out there
+    assert out == pytest.approx({"falls": 3, "with_active_target": 2 / 3, "since_last_swing_s_median": 0.4,
+                                 "target_distance_m_median": 1.0, "base_speed_mps_median": 0.6})
+    assert summarize_falls({k: torch.zeros(0) for k in cols}) == {"falls": 0}
 
 
 def test_service_area_summary_counts_only_the_targets_over_it():
