@@ -110,13 +110,14 @@ def evaluate_policy(env, policy, num_steps: int, on_step=None) -> dict:
     return out
 
 
-FALL_CONTEXT = ("since_last_swing_s", "target_distance_m", "base_speed_mps", "target_active")
+FALL_CONTEXT = ("since_last_swing_s", "target_distance_m", "base_speed_mps", "base_tilt_deg", "target_active")
 
 
 class FallContext:
     """What the robot was doing when it fell (a termination that is not a time-out), from its state before the
     step it fell in (the env resets it within the step): the time since its last swing in the episode, the
-    horizontal distance to the target it was going for (court frame; NaN without one), its horizontal speed."""
+    horizontal distance to the target it was going for (court frame; NaN without one), its horizontal speed and its
+    tilt (the angle between the base's up axis and the vertical; the env ends an episode beyond about 72 deg)."""
 
     def __init__(self, env, swing):
         self.env, self.swing = env, swing
@@ -132,7 +133,8 @@ class FallContext:
         active = cur.active.clone()
         dist = torch.linalg.vector_norm((cur.pos - court_origin(env))[:, :2] - base_pos_court(env), dim=-1)
         self._before = {"target_distance_m": torch.where(active, dist, torch.nan), "target_active": active,
-                        "base_speed_mps": torch.linalg.vector_norm(env.base_lin_vel[:, :2], dim=-1)}
+                        "base_speed_mps": torch.linalg.vector_norm(env.base_lin_vel[:, :2], dim=-1),
+                        "base_tilt_deg": torch.rad2deg(torch.acos((-env.projected_gravity[:, 2]).clamp(-1.0, 1.0)))}
 
     def after_step(self, i: int, dones: torch.Tensor, time_outs: torch.Tensor) -> None:
         fell = dones & ~time_outs
@@ -150,7 +152,8 @@ class FallContext:
 def summarize_falls(cols: dict[str, torch.Tensor]) -> dict:
     """Falls (terminations that are not time-outs) and what the robot was doing just before: medians of the time
     since its last swing in the episode (falls before any swing left out), of the distance to the target it was
-    going for (falls without a target left out) and of its speed, and the share of falls with an active target."""
+    going for (falls without a target left out), of its speed and of its tilt, and the share of falls with an active
+    target."""
     n = int(cols["target_active"].numel())
     out = {"falls": n}
     if n:
@@ -161,7 +164,8 @@ def summarize_falls(cols: dict[str, torch.Tensor]) -> dict:
         out.update({"with_active_target": _mean(cols["target_active"].bool()),
                     "since_last_swing_s_median": median(cols["since_last_swing_s"]),
                     "target_distance_m_median": median(cols["target_distance_m"]),
-                    "base_speed_mps_median": median(cols["base_speed_mps"])})
+                    "base_speed_mps_median": median(cols["base_speed_mps"]),
+                    "base_tilt_deg_median": median(cols["base_tilt_deg"])})
     return out
 
 

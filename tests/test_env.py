@@ -121,11 +121,13 @@ def test_fall_context_summary():
 
     nan = float("nan")
     cols = {"since_last_swing_s": torch.tensor([0.4, nan, 0.8]), "target_distance_m": torch.tensor([2.0, 1.0, nan]),
-            "base_speed_mps": torch.tensor([1.0, 0.2, 0.6]), "target_active": torch.tensor([True, True, False])}
+            "base_speed_mps": torch.tensor([1.0, 0.2, 0.6]), "base_tilt_deg": torch.tensor([70.0, 20.0, 75.0]),
+            "target_active": torch.tensor([True, True, False])}
     out = summarize_falls(cols)
     # medians over the finite values: the fall before any swing and the one without a target are left out there
     assert out == pytest.approx({"falls": 3, "with_active_target": 2 / 3, "since_last_swing_s_median": 0.4,
-                                 "target_distance_m_median": 1.0, "base_speed_mps_median": 0.6})
+                                 "target_distance_m_median": 1.0, "base_speed_mps_median": 0.6,
+                                 "base_tilt_deg_median": 70.0})
     assert summarize_falls({k: torch.zeros(0) for k in cols}) == {"falls": 0}
 
 
