@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import torch  # noqa: E402
 import warp as wp  # noqa: E402
 
-from legged_badminton.utils.cli import Parser, add_flag  # noqa: E402
+from legged_badminton.utils.cli import Parser, add_compile_mode_flag, add_flag  # noqa: E402
 
 
 def _sync(device):
@@ -108,8 +108,7 @@ def main():
     add_flag(p, "--steps", type=int, default=200)
     add_flag(p, "--device", default="cuda:0" if torch.cuda.is_available() else "cpu")
     add_flag(p, "--json", help="write results here")
-    add_flag(p, "--compile_mode", choices=("default", "reduce-overhead"),
-             help="EnvCfg.torch_compile_mode (default: the task's; reduce-overhead replays the stages as CUDA graphs)")
+    add_compile_mode_flag(p)
     add_flag(p, "--verbose", action="store_true", help="Warp's per-module load lines")
     args = p.parse_args()
     from legged_badminton.utils.progress import configure_warp_output

@@ -33,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch  # noqa: E402
 
-from legged_badminton.utils.cli import Parser, add_flag, int_in  # noqa: E402
+from legged_badminton.utils.cli import Parser, add_compile_mode_flag, add_flag, int_in  # noqa: E402
 
 PHASES = ("pre", "physics", "post", "reset_warp", "after")
 # the env attribute behind each phase; ``step`` looks each up on the instance at call time
@@ -224,8 +224,7 @@ def main(argv=None):
     add_flag(p, "--terms", action="store_true",
              help="also time each command, reward and observation term, on a second, eager env")
     add_flag(p, "--device", default="cuda:0" if torch.cuda.is_available() else "cpu")
-    add_flag(p, "--compile_mode", choices=("default", "reduce-overhead"), default="default",
-             help="EnvCfg.torch_compile_mode (reduce-overhead: the stages replayed as CUDA graphs)")
+    add_compile_mode_flag(p, default="default")
     add_flag(p, "--json", help="write results here")
     add_flag(p, "--verbose", action="store_true", help="Warp's per-module load lines")
     args = p.parse_args(argv)

@@ -34,8 +34,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import torch  # noqa: E402
 
 from legged_badminton.utils.atomic import atomic_write_text, check_output_file  # noqa: E402
-from legged_badminton.utils.cli import (Parser, SEED, add_flag, build_cfgs, int_in, run_cli,  # noqa: E402
-                                        seed_everything)
+from legged_badminton.utils.cli import (Parser, SEED, add_compile_mode_flag, add_flag, build_cfgs,  # noqa: E402
+                                        int_in, run_cli, seed_everything)
 
 PHASES = ("env_step", "act", "process_env_step", "logger_step", "returns", "update", "log")
 
@@ -187,8 +187,7 @@ def main(argv=None) -> dict:
     add_flag(p, "--device", help="'cuda', 'cuda:N' or 'cpu' (default: cuda if available)")
     add_flag(p, "--seed", type=SEED, default=1)
     add_flag(p, "--json", help="also write the result here")
-    add_flag(p, "--compile_mode", choices=("default", "reduce-overhead"),
-             help="EnvCfg.torch_compile_mode (default: the task's; reduce-overhead replays the env's stages as CUDA graphs)")
+    add_compile_mode_flag(p)
     args = p.parse_args(argv)
     out = check_output_file(args.json, "--json") if args.json else None
     result = bench(args.task, args.num_envs, args.iterations, args.warmup, args.device, args.seed, args.compile_mode)

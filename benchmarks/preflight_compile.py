@@ -21,7 +21,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from legged_badminton.envs.badminton.config import with_trajectory_pool  # noqa: E402
-from legged_badminton.utils.cli import Parser, add_flag, int_in  # noqa: E402
+from legged_badminton.utils.cli import Parser, add_compile_mode_flag, add_flag, int_in  # noqa: E402
 
 
 def rollout(spec, mode: str, num_envs: int, steps: int, device: str = "cpu",
@@ -53,8 +53,7 @@ def main() -> int:
     add_flag(p, "--steps", type=int_in(1), default=30)
     add_flag(p, "--tolerance", type=float, default=1e-4, help="largest allowed |compiled - eager|")
     add_flag(p, "--device", default="cpu")
-    add_flag(p, "--compile_mode", choices=("default", "reduce-overhead"), default="default",
-             help="Inductor's mode for the compiled env (reduce-overhead: CUDA graphs, on CUDA only)")
+    add_compile_mode_flag(p, default="default")
     args = p.parse_args()
     from legged_badminton.envs import get_task
     from legged_badminton.utils.progress import configure_warp_output

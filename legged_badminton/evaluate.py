@@ -120,18 +120,19 @@ class FallContext:
     tilt (the angle between the base's up axis and the vertical; the env ends an episode beyond about 72 deg)."""
 
     def __init__(self, env, swing):
+        from legged_badminton.envs.badminton.court import court_origin
+        from legged_badminton.envs.base.mdp import base_pos_court
+
         self.env, self.swing = env, swing
+        self._court_origin, self._base_pos_court = court_origin, base_pos_court
         self.last_swing = torch.full((env.num_envs,), -1, dtype=torch.long, device=env.device)
         self.cols: dict[str, list] = {k: [] for k in FALL_CONTEXT}
         self._before: dict[str, torch.Tensor] = {}
 
     def before_step(self) -> None:
-        from legged_badminton.envs.badminton.court import court_origin
-        from legged_badminton.envs.base.mdp import base_pos_court
-
         env, cur = self.env, self.swing.cur
         active = cur.active.clone()
-        dist = torch.linalg.vector_norm((cur.pos - court_origin(env))[:, :2] - base_pos_court(env), dim=-1)
+        dist = torch.linalg.vector_norm((cur.pos - self._court_origin(env))[:, :2] - self._base_pos_court(env), dim=-1)
         self._before = {"target_distance_m": torch.where(active, dist, torch.nan), "target_active": active,
                         "base_speed_mps": torch.linalg.vector_norm(env.base_lin_vel[:, :2], dim=-1),
                         "base_tilt_deg": torch.rad2deg(torch.acos((-env.projected_gravity[:, 2]).clamp(-1.0, 1.0)))}

@@ -107,6 +107,16 @@ SEED = int_in(0, SEED_LIMIT, "an integer seed")
 
 
 # ------------------------------------------------------------------------------------------------ the parsers
+def add_compile_mode_flag(p, default: str | None = None) -> None:
+    """``--compile_mode``: ``EnvCfg.torch_compile_mode`` of the env's compiled torch stages ("reduce-overhead":
+    replayed as CUDA graphs); ``default`` None keeps the task's."""
+    from legged_badminton.envs.base.config import TORCH_COMPILE_MODES
+
+    add_flag(p, "--compile_mode", choices=TORCH_COMPILE_MODES, default=default,
+             help="EnvCfg.torch_compile_mode of the env's compiled torch stages (reduce-overhead: replayed as CUDA "
+                  "graphs" + ("; default: the task's)" if default is None else ")"))
+
+
 def make_parser(description: str, kind: str = "train", prog: str | None = None) -> Parser:
     """The shared flags of ``train`` (also ``--max_iterations --resume --distributed``), ``play`` and ``evaluate``."""
     if kind not in ("train", "play", "evaluate"):
@@ -117,9 +127,7 @@ def make_parser(description: str, kind: str = "train", prog: str | None = None) 
     add_flag(p, "--seed", type=SEED, help="random seed of env and policy, in [0, 2^32)")
     add_flag(p, "--device", help="'cuda', 'cuda:N' or 'cpu' (default: cuda if available)")
     add_flag(p, "--experiment_name", help="logs/<experiment_name>/ (default: the task's)")
-    add_flag(p, "--compile_mode", choices=("default", "reduce-overhead"),
-             help="EnvCfg.torch_compile_mode of the env's compiled torch stages (reduce-overhead: replayed as CUDA "
-                  "graphs; default: the task's)")
+    add_compile_mode_flag(p)
     if kind == "train":
         add_flag(p, "--max_iterations", type=int_in(0), help="training iterations")
         add_flag(p, "--resume", action="store_true", help="continue from a checkpoint (see --load_run/--checkpoint)")

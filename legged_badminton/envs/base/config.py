@@ -62,6 +62,10 @@ def _check_params(where: str, func, params: dict) -> None:
                           f"{', '.join(names)})")
 
 
+
+# Inductor modes of the env's compiled stages (EnvCfg.torch_compile_mode; "reduce-overhead": CUDA graphs)
+TORCH_COMPILE_MODES = ("default", "reduce-overhead")
+
 @dataclass
 class NoiseCfg:
     """Additive uniform noise U(-scale, scale) on an observation term (policy group only)."""
@@ -274,8 +278,8 @@ class EnvCfg:
             raise ConfigError(f"env.episode_length_s: expected > control dt {self.sim.control_dt}, got {self.episode_length_s}")
         if self.torch_compile not in ("auto", "always", "never"):
             raise ConfigError(f"env.torch_compile: expected 'auto', 'always' or 'never', got {self.torch_compile!r}")
-        if self.torch_compile_mode not in ("default", "reduce-overhead"):
-            raise ConfigError(f"env.torch_compile_mode: expected 'default' or 'reduce-overhead', got "
+        if self.torch_compile_mode not in TORCH_COMPILE_MODES:
+            raise ConfigError(f"env.torch_compile_mode: expected {' or '.join(map(repr, TORCH_COMPILE_MODES))}, got "
                               f"{self.torch_compile_mode!r}")
         if self.torch_compile_mode != "default" and self.torch_compile_backend != "inductor":
             raise ConfigError(f"env.torch_compile_mode: {self.torch_compile_mode!r} needs torch_compile_backend "
