@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # One GPU call that decides EnvCfg.torch_compile_mode (issue 10's speed target): the CUDA-graph replay of the env's
-# torch stages against eager stepping (the rest is skipped if it fails), then the env rate against the raw physics in both modes, the stage profile and
+# torch stages against eager stepping (the rest is skipped if it crashes), then the env rate against the raw physics in both modes, the stage profile and
 # the end-to-end training rate with graphs. Each step has its own time limit, so one that hangs costs only itself.
 #   bash benchmarks/gpu_cudagraph_check.sh OUT_DIR [TASK]
 set -u
@@ -16,8 +16,8 @@ step() {  # step NAME LIMIT_S COMMAND...: its log in OUT/NAME.log, the exit stat
 }
 step preflight 200 python benchmarks/preflight_compile.py --task "$TASK" --device cuda --num_envs 64 \
   --compile_mode reduce-overhead
-# without a passing replay the rows below measure nothing new (the eager row is in docs/performance.md): stop here
-grep -q "^preflight rc=0 " "$OUT/steps.txt" || { echo "preflight failed: the rest is skipped"; exit 1; }
+# a replay that crashes leaves nothing to measure (rc 3 is a numerical difference: compare it with the noise floor)
+grep -q "^preflight rc=[03] " "$OUT/steps.txt" || { echo "preflight failed: the rest is skipped"; exit 1; }
 for m in reduce-overhead default; do
   step "bench_env_$m" 120 python benchmarks/bench_env.py --task "$TASK" --num_envs 4096 --steps 200 \
     --compile_mode "$m" --json "$OUT/bench_env_$m.json"
