@@ -14,7 +14,7 @@ step() {  # step NAME LIMIT_S COMMAND...: its log in OUT/NAME.log, the exit stat
   echo "$name rc=$rc $(( $(date +%s) - t0 )) s" | tee -a "$OUT/steps.txt"
   grep -v "overflow\|nefc\|To disable the print warning" "$OUT/$name.log" | tail -12
 }
-step preflight 200 python benchmarks/preflight_compile.py --task "$TASK" --device cuda --num_envs 64 \
+step preflight 230 python benchmarks/preflight_compile.py --task "$TASK" --device cuda --num_envs 64 \
   --compile_mode reduce-overhead
 # a replay that crashes leaves nothing to measure (rc 3 is a numerical difference: compare it with the noise floor)
 grep -q "^preflight rc=[03] " "$OUT/steps.txt" || { echo "preflight failed: the rest is skipped"; exit 1; }
@@ -22,7 +22,8 @@ for m in reduce-overhead default; do
   step "bench_env_$m" 120 python benchmarks/bench_env.py --task "$TASK" --num_envs 4096 --steps 200 \
     --compile_mode "$m" --json "$OUT/bench_env_$m.json"
 done
-step stages_reduce-overhead 100 python benchmarks/bench_env_stages.py --task "$TASK" --num_envs 4096 --steps 100 \
-  --kernels 0 --compile_mode reduce-overhead --json "$OUT/stages_reduce-overhead.json"
 step bench_train 120 python benchmarks/bench_train.py --task "$TASK" --num_envs 4096 --iterations 5 --warmup 2 \
   --compile_mode reduce-overhead --json "$OUT/bench_train_reduce-overhead.json"
+# last: the least needed row, the one a 10-minute call limit cuts
+step stages_reduce-overhead 100 python benchmarks/bench_env_stages.py --task "$TASK" --num_envs 4096 --steps 100 \
+  --kernels 0 --compile_mode reduce-overhead --json "$OUT/stages_reduce-overhead.json"
