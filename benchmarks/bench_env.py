@@ -96,7 +96,7 @@ def bench_one(spec, num_envs: int, steps: int, device: str, compile_mode: str | 
     mem = torch.cuda.max_memory_allocated() / 2**30 if device.startswith("cuda") else float("nan")
     out = {"num_envs": num_envs, "env_steps_per_s": env_rate, "physics_steps_per_s": phys_rate,
            "solver_steps_per_s": solver_rate, "env_over_physics": phys_rate / env_rate, "build_s": build_s,
-           "torch_peak_mem_gib": mem, "compile_mode": cfg.torch_compile_mode}
+           "torch_peak_mem_gib": mem, "compile_mode": getattr(env, "torch_compile_mode", cfg.torch_compile_mode)}
     del env
     return out
 

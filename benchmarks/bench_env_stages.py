@@ -224,7 +224,7 @@ def main(argv=None):
     add_flag(p, "--terms", action="store_true",
              help="also time each command, reward and observation term, on a second, eager env")
     add_flag(p, "--device", default="cuda:0" if torch.cuda.is_available() else "cpu")
-    add_compile_mode_flag(p, default="default")
+    add_compile_mode_flag(p, default="auto")
     add_flag(p, "--json", help="write results here")
     add_flag(p, "--verbose", action="store_true", help="Warp's per-module load lines")
     args = p.parse_args(argv)
@@ -243,12 +243,13 @@ def main(argv=None):
     out["kernels"] = top_kernels(env, 10, args.kernels) if args.kernels else []
     card = torch.cuda.get_device_name(0) if args.device.startswith("cuda") else platform.processor() or "cpu"
     out.update({"task": args.task, "card": card, "date": datetime.date.today().isoformat(),
-                "torch_compiled": bool(getattr(env, "torch_compiled", False)), "compile_mode": args.compile_mode,
+                "torch_compiled": bool(getattr(env, "torch_compiled", False)),
+                "compile_mode": getattr(env, "torch_compile_mode", args.compile_mode),
                 "cuda_graphs": bool(getattr(env, "cuda_graphs", False)),
                 "cudagraph_skips": int(counters["inductor"]["cudagraph_skips"])})
     print(f"\n{args.task}, {args.num_envs} envs on {card}: {out['step_ms']:.2f} ms per step, "
           f"{out['env_steps_per_s']:,.0f} env-steps/s (compiled stages: {out['torch_compiled']}, mode "
-          f"{args.compile_mode}, CUDA graphs: {out['cuda_graphs']}, stages skipped by them: {out['cudagraph_skips']})\n")
+          f"{out['compile_mode']}, CUDA graphs: {out['cuda_graphs']}, stages skipped by them: {out['cudagraph_skips']})\n")
     print("| phase | device ms / step | host ms / step | share of the step |")
     print("|---|---:|---:|---:|")
     for name, r in out["phases"].items():

@@ -149,7 +149,8 @@ def bench(task: str, num_envs: int | None, iterations: int, warmup: int, device:
     if callable(close):
         close()
     return {
-        "task": spec.name, "compile_mode": getattr(env_cfg, "torch_compile_mode", None),
+        "task": spec.name,
+        "compile_mode": getattr(env, "torch_compile_mode", None),  # as resolved for the device
         "algorithm": train_cfg.algorithm.class_name, "num_envs": env.num_envs,
         "num_steps_per_env": train_cfg.num_steps_per_env, "iterations": iterations, "warmup_iterations": warmup,
         "env_build_s": round(build_s, 2), "warmup_s": round(warmup_s, 2),

@@ -69,11 +69,21 @@ def test_cli_overrides_are_applied_last():
     args = make_parser("t").parse_args(["--task", "anymal_reach", "--device", "cpu"])
     _, env_cfg, train_cfg, _ = build_cfgs(args)
     assert env_cfg.num_envs == 8 and train_cfg.max_iterations == 3
-    assert env_cfg.torch_compile_mode == "default"
+    assert env_cfg.torch_compile_mode == "auto"
     for kind in ("train", "play", "evaluate"):
         args = make_parser("t", kind).parse_args(["--task", "anymal_reach", "--device", "cpu",
                                                   "--compile_mode", "reduce-overhead"])
         assert build_cfgs(args)[1].torch_compile_mode == "reduce-overhead"
+
+
+def test_auto_compile_mode_takes_cuda_graphs_only_on_cuda_with_inductor():
+    from legged_badminton.envs.base.config import resolve_compile_mode
+
+    assert resolve_compile_mode("auto", "cuda:0", "inductor") == "reduce-overhead"
+    assert resolve_compile_mode("auto", "cpu", "inductor") == "default"
+    assert resolve_compile_mode("auto", "cuda", "aot_eager") == "default"
+    assert resolve_compile_mode("default", "cuda", "inductor") == "default"  # an explicit mode stays
+    assert resolve_compile_mode("reduce-overhead", "cpu", "inductor") == "reduce-overhead"
 
 
 def test_bad_compile_mode_flag_exits_with_a_message(capsys):
@@ -147,7 +157,7 @@ def test_env_config_errors_name_the_field():
     c = fresh(); c.rewards["ee_pos_tracking"].params = {"sigmaa": 0.1}; cases.append((c, r"env.rewards.ee_pos_tracking.params: \['sigmaa'\] not accepted by ee_pos_tracking\(env, sigma, command\)"))
     c = fresh(); c.observations["policy"].terms["joint_vel"].scale = None; cases.append((c, r"env.observations.policy.joint_vel.scale"))
     c = fresh(); c.init_state.yaw = -1.0; cases.append((c, r"env.init_state"))
-    c = fresh(); c.torch_compile_mode = "reduce_overhead"; cases.append((c, r"env.torch_compile_mode: expected 'default' or 'reduce-overhead', got 'reduce_overhead'"))
+    c = fresh(); c.torch_compile_mode = "reduce_overhead"; cases.append((c, r"env.torch_compile_mode: expected 'auto' or 'default' or 'reduce-overhead', got 'reduce_overhead'"))
     c = fresh(); c.torch_compile_mode, c.torch_compile_backend = "reduce-overhead", "aot_eager"; cases.append((c, r"env.torch_compile_mode: 'reduce-overhead' needs torch_compile_backend 'inductor', got 'aot_eager'"))
     c = fresh(); c.commands["swing"] = "swing"; cases.append((c, r"env.commands.swing: expected a CommandTermCfg"))
     c = fresh(); c.rewards["impact"] = RewardTermCfg(mdp.link_z_acc_l2, weight=-1.0, params={"body": ["x"]}); cases.append((c, r"env.rewards.impact.params: \['body'\]"))

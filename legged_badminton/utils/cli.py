@@ -109,12 +109,12 @@ SEED = int_in(0, SEED_LIMIT, "an integer seed")
 # ------------------------------------------------------------------------------------------------ the parsers
 def add_compile_mode_flag(p, default: str | None = None) -> None:
     """``--compile_mode``: ``EnvCfg.torch_compile_mode`` of the env's compiled torch stages ("reduce-overhead":
-    replayed as CUDA graphs); ``default`` None keeps the task's."""
+    replayed as CUDA graphs, "auto": that on CUDA); ``default`` None keeps the task's."""
     from legged_badminton.envs.base.config import TORCH_COMPILE_MODES
 
     add_flag(p, "--compile_mode", choices=TORCH_COMPILE_MODES, default=default,
              help="EnvCfg.torch_compile_mode of the env's compiled torch stages (reduce-overhead: replayed as CUDA "
-                  "graphs" + ("; default: the task's)" if default is None else ")"))
+                  "graphs; auto: reduce-overhead on CUDA" + ("; default: the task's)" if default is None else ")"))
 
 
 def make_parser(description: str, kind: str = "train", prog: str | None = None) -> Parser:

@@ -63,8 +63,20 @@ def _check_params(where: str, func, params: dict) -> None:
 
 
 
-# Inductor modes of the env's compiled stages (EnvCfg.torch_compile_mode; "reduce-overhead": CUDA graphs)
-TORCH_COMPILE_MODES = ("default", "reduce-overhead")
+# Inductor modes of the env's compiled stages (EnvCfg.torch_compile_mode; "reduce-overhead": CUDA graphs; "auto":
+# reduce-overhead where it applies, on CUDA with the inductor backend, else default)
+TORCH_COMPILE_MODES = ("auto", "default", "reduce-overhead")
+
+
+def resolve_compile_mode(mode: str, device, backend: str) -> str:
+    """The Inductor mode the env's stages compile with: "auto" becomes "reduce-overhead" (CUDA graphs) on CUDA with
+    the inductor backend (measured faster and matched against eager stepping: docs/performance.md), else "default"."""
+    if mode != "auto":
+        return mode
+    import torch  # config stays importable without torch's start-up cost until an env is built
+
+    return "reduce-overhead" if torch.device(device).type == "cuda" and backend == "inductor" else "default"
+
 
 @dataclass
 class NoiseCfg:
@@ -257,9 +269,10 @@ class EnvCfg:
     # torch.compile backend of those stages; the CPU tests trace with "aot_eager" (Dynamo + AOTAutograd, no code
     # generation: the same graph capture in seconds instead of minutes of Inductor compilation)
     torch_compile_backend: str = "inductor"
-    # Inductor's mode for those stages: "default" (fused kernels, each launched by the host) or "reduce-overhead"
-    # (the same kernels replayed as CUDA graphs, on CUDA only; envs/base/compile.py says why)
-    torch_compile_mode: str = "default"
+    # Inductor's mode for those stages: "default" (fused kernels, each launched by the host), "reduce-overhead"
+    # (the same kernels replayed as CUDA graphs, on CUDA only; envs/base/compile.py says why) or "auto"
+    # (reduce-overhead on CUDA with the inductor backend, default otherwise)
+    torch_compile_mode: str = "auto"
 
     def __post_init__(self):
         self.validate()
@@ -281,7 +294,7 @@ class EnvCfg:
         if self.torch_compile_mode not in TORCH_COMPILE_MODES:
             raise ConfigError(f"env.torch_compile_mode: expected {' or '.join(map(repr, TORCH_COMPILE_MODES))}, got "
                               f"{self.torch_compile_mode!r}")
-        if self.torch_compile_mode != "default" and self.torch_compile_backend != "inductor":
+        if self.torch_compile_mode == "reduce-overhead" and self.torch_compile_backend != "inductor":
             raise ConfigError(f"env.torch_compile_mode: {self.torch_compile_mode!r} needs torch_compile_backend "
                               f"'inductor', got {self.torch_compile_backend!r}")
         if not (isinstance(self.log_interval, int) and self.log_interval >= 1):

@@ -30,7 +30,7 @@ from legged_badminton.actuators import ActuatorModel
 from legged_badminton.envs.base import domain_rand, mdp
 from legged_badminton.envs.base.commands import CommandManager
 from legged_badminton.envs.base.compile import compile_stages, mark_static
-from legged_badminton.envs.base.config import EnvCfg
+from legged_badminton.envs.base.config import EnvCfg, resolve_compile_mode
 from legged_badminton.envs.base.robot import as_slice, bodies_matching, load_robot
 from legged_badminton.envs.base.scene import build_worlds, grid_origins, terrain_size
 from legged_badminton.envs.base.terrain import bilinear_height, make_terrain_heights
@@ -235,10 +235,13 @@ class LeggedEnv:
         # the stages trace under torch.compile: no host reads, no index lists, random numbers from the block
         self.torch_compiled = mode == "always" or (mode == "auto" and torch.device(self.device).type == "cuda")
         stages = (self._pre_physics, self._post_physics, self._after_reset)
-        self.cuda_graphs = (self.torch_compiled and self.cfg.torch_compile_mode == "reduce-overhead"
+        # the mode the stages compile with ("auto" resolved for this device and backend)
+        self.torch_compile_mode = resolve_compile_mode(self.cfg.torch_compile_mode, self.device,
+                                                       self.cfg.torch_compile_backend)
+        self.cuda_graphs = (self.torch_compiled and self.torch_compile_mode == "reduce-overhead"
                             and torch.device(self.device).type == "cuda")
         if self.torch_compiled:
-            stages = compile_stages(stages, self.cfg.torch_compile_backend, self.cfg.torch_compile_mode)
+            stages = compile_stages(stages, self.cfg.torch_compile_backend, self.torch_compile_mode)
         self._stage_pre, self._stage_post_physics, self._stage_after_reset = stages
 
     @contextlib.contextmanager
