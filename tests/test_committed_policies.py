@@ -17,7 +17,7 @@ def test_the_committed_badminton_checkpoint_holds_what_a_resume_needs():
         assert ckpt[key], key
     assert "obs_normalizer._mean" in ckpt["actor_state_dict"] and "obs_normalizer._mean" in ckpt["critic_state_dict"]
     state = ckpt["np3o_state"]
-    assert state["constraint_names"] == ["arm_current"] and 0.1 < float(state["kappa"]) < 1.0
+    assert state["constraint_names"] == ["arm_current"] and 0.1 < float(state["kappa"]) <= 1.0  # kappa caps at 1
     assert ckpt["iter"] == int(path.stem.split("_")[1]) and ckpt["infos"]["task"] == "anymal_badminton"
     assert f"model_{ckpt['iter']}.pt" in (folder / "README.md").read_text()
 
@@ -27,7 +27,7 @@ def test_the_committed_badminton_policy_reaches_far_better_than_an_untrained_one
 
     The untrained policy's numbers on this protocol (``--untrained``, same seed and targets; measured, not re-run
     here to keep the suite short): median reach error 0.96 m, racket-face error 114 deg, 0 of 3 swings within
-    0.1 m. The committed policy at commit time: 0.13 m, 25 deg, 1 of 3."""
+    0.1 m. The committed policy at commit time (model_7832.pt): 0.019 m, 35 deg, 3 of 3."""
     from legged_badminton.evaluate import main as evaluate_main
 
     trained = evaluate_main(["--task", "anymal_badminton", "--device", "cpu", "--num_envs", "4", "--steps", "300",
@@ -35,6 +35,7 @@ def test_the_committed_badminton_policy_reaches_far_better_than_an_untrained_one
     assert trained["checkpoint"].startswith(str(checkpoint.committed_policy_dir("anymal_badminton")))
     assert trained["swings"] >= 3
     assert trained["reach_error_median"] < 0.4 * 0.96
+    assert trained["success_rate"] >= 0.6  # untrained: 0 of 3
     assert trained["normal_angle_deg_mean"] < 60 < 114
     assert trained["fall_rate"] == 0.0
 
