@@ -84,7 +84,7 @@ def main(argv=None) -> dict:
     env = build_env(spec, env_cfg, device, "[loco]")
     runner = build_runner(env, spec.name, train_cfg, device)
     path, ckpt = choose_checkpoint(args.logs_root, spec.name, train_cfg, lambda m: note(f"[loco] {m}"))
-    runner.load_checkpoint(path, ckpt)
+    runner.load_checkpoint(path, ckpt, training=False)
     actor = runner.get_inference_policy(device)
     steps, settle = round(args.seconds / env.dt), round(args.settle / env.dt)
     rows = [track(env, actor, c, steps, settle) for c in COMMANDS]

@@ -218,7 +218,7 @@ def load_actor(env, task: str, train_cfg, path: Path, device: str):
     ckpt = read_checkpoint(path, checkpoint_spec(task, train_cfg))
     with contextlib.redirect_stdout(sys.stderr):
         runner = build_runner(env, task, train_cfg, device)
-    runner.load_checkpoint(path, ckpt)
+    runner.load_checkpoint(path, ckpt, training=False)
     return runner.get_inference_policy(device), int(ckpt["iter"])
 
 

@@ -279,7 +279,7 @@ def main(argv=None):
             torch.manual_seed(env_cfg.seed)  # the untrained networks are the same for the same --seed
         runner = build_runner(env, spec.name, train_cfg, device)
         if ckpt_path is not None:
-            runner.load_checkpoint(ckpt_path, ckpt)
+            runner.load_checkpoint(ckpt_path, ckpt, training=False)  # evaluation-only checkpoints too
         with step_bar(args.steps, "[evaluate]") as bar:
             metrics = evaluate_policy(env, runner.get_inference_policy(device), args.steps,
                                       on_step=lambda i, e: bar.update(1))

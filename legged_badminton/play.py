@@ -57,7 +57,7 @@ def main(argv=None):
     note(f"[play] checkpoint {ckpt_path} (iteration {ckpt['iter']})")
     env = build_env(spec, env_cfg, device, "[play]")
     runner = build_runner(env, spec.name, train_cfg, device)
-    runner.load_checkpoint(ckpt_path, ckpt)
+    runner.load_checkpoint(ckpt_path, ckpt, training=False)  # evaluation-only checkpoints play too
     export_policy(runner, env, export_dir, task=spec.name, checkpoint=ckpt_path)
     note(f"[play] exported policy to {export_dir}/policy.onnx, policy.pt and policy.json")
 

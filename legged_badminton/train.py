@@ -19,6 +19,7 @@ from legged_badminton.rl import distributed
 from legged_badminton.rl.loading import build_env, build_runner, choose_checkpoint
 from legged_badminton.rl.stop import GracefulStop
 from legged_badminton.utils.atomic import check_output_dir
+from legged_badminton.utils.checkpoint import check_resumable
 from legged_badminton.utils.cli import (EXIT_SIGINT, EXIT_SIGTERM, Stopped, build_cfgs, cli_notes, make_parser,
                                         run_cli, seed_everything)
 from legged_badminton.utils.progress import configure_warp_output, note
@@ -65,6 +66,7 @@ def _train(args, argv, world, say, spec, env_cfg, train_cfg, device, started: fl
     if train_cfg.resume:  # chosen and checked before the env exists and before the new run dir does
         resume = choose_checkpoint(args.logs_root, spec.name, train_cfg, lambda m: say(f"[train] {m}"), world,
                                    flag="--resume")
+        check_resumable(*resume)  # an evaluation-only checkpoint has no optimizer state to continue
     seed_everything(train_cfg.seed)
     say(f"[train] task={spec.name} device={device} num_envs={env_cfg.num_envs} iterations={train_cfg.max_iterations} "
         f"seed={train_cfg.seed}" + (f" ranks={world.size} (seed + rank per rank)" if world.is_distributed else ""))

@@ -134,14 +134,18 @@ def load_policy(spec: PolicySpec, env, device: str, seed: int):
     from rsl_rl.runners import OnPolicyRunner
 
     from legged_badminton.envs import get_task
+    from legged_badminton.rl.runner import load_for_evaluation
+    from legged_badminton.utils.checkpoint import CheckpointError, read_checkpoint
 
     train_cfg = get_task(spec.task).train_cfg()
     torch.manual_seed(seed)
     with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints every model; the suite builds several envs
         runner = OnPolicyRunner(env, train_cfg.to_rsl_rl(), None, device=device)
     if spec.checkpoint is not None:
-        try:
-            runner.load(str(spec.checkpoint), map_location=device)
+        try:  # full or evaluation-only checkpoints alike: the optimizer state is not loaded
+            load_for_evaluation(runner.alg, read_checkpoint(spec.checkpoint))
+        except CheckpointError as e:
+            raise ConfigError(f"--policies: {spec.name}: {e}") from None
         except RuntimeError as e:  # a checkpoint of another task (observation sizes differ)
             first = str(e).strip().splitlines()[0]
             raise ConfigError(f"--policies: {spec.name}: {spec.checkpoint} does not fit task {spec.task} "

@@ -14,6 +14,9 @@ What differs from ``rsl_rl.runners.OnPolicyRunner`` (subclassed, the library is 
   logger that sums finished episodes on the device (``rl/logger.py``).
 * **Single-file, atomic exports.** ONNX with the weights inside (no ``policy.onnx.data`` beside it).
 * **Multi-GPU on CPU too.** torchrun ranks on ``cuda:LOCAL_RANK`` (NCCL) or all on the CPU (gloo, for tests).
+* **Evaluation-only checkpoints.** ``load_checkpoint(..., training=False)`` loads everything but the optimizer, so
+  play and evaluation accept a slim checkpoint (``rl/slim_checkpoint.py``); a resume from one is a one-line
+  ``EvaluationOnlyCheckpointError``, never a silently fresh optimizer.
 """
 
 from __future__ import annotations
@@ -30,9 +33,18 @@ from legged_badminton.errors import ConfigError
 from legged_badminton.rl import distributed
 from legged_badminton.rl.logger import RunLogger
 from legged_badminton.utils.atomic import atomic_path, atomic_torch_save
-from legged_badminton.utils.checkpoint import check_against_models, read_checkpoint
+from legged_badminton.utils.checkpoint import check_against_models, check_resumable, read_checkpoint
 
 CHECKPOINT_FORMAT = 1
+EVALUATION_LOAD_CFG = {"actor": True, "critic": True, "cost_critic": True, "kappa": True, "iteration": True,
+                       "optimizer": False, "rnd": False}
+"""``alg.load``'s ``load_cfg`` for evaluation: the models (critics too: value plots) and N-P3O state, no optimizer
+(and no RND, a training-only reward whose optimizer state a slim checkpoint lacks)."""
+
+
+def load_for_evaluation(alg, ckpt: dict) -> None:
+    """Load an already read checkpoint (full or evaluation-only) into ``alg`` without its optimizer state."""
+    alg.load(ckpt, dict(EVALUATION_LOAD_CFG), True)
 
 
 class Runner(OnPolicyRunner):
@@ -145,6 +157,8 @@ class Runner(OnPolicyRunner):
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None):
         """rsl-rl's signature; reads and checks the file (one-line ``CheckpointError``) and continues at N + 1."""
         ckpt = read_checkpoint(Path(path))
+        if load_cfg is None or load_cfg.get("optimizer"):
+            check_resumable(Path(path), ckpt)
         if load_cfg is None and strict:
             self.load_checkpoint(Path(path), ckpt)
         elif self.alg.load(ckpt, load_cfg, strict):
@@ -152,13 +166,20 @@ class Runner(OnPolicyRunner):
             self.next_iteration = ckpt["iter"] + 1
         return ckpt.get("infos")
 
-    def load_checkpoint(self, path: Path, ckpt: dict) -> None:
-        """Everything of an already read checkpoint: models, optimizer, algorithm state, iteration, RNG."""
+    def load_checkpoint(self, path: Path, ckpt: dict, training: bool = True) -> None:
+        """Everything of an already read checkpoint: models, optimizer, algorithm state, iteration, RNG.
+
+        ``training=False`` (play, evaluation): all but the optimizer, so an evaluation-only checkpoint loads too;
+        ``training=True`` refuses one (``EvaluationOnlyCheckpointError``)."""
         models = {"actor": self.alg._raw_actor, "critic": self.alg._raw_critic}
         if hasattr(self.alg, "_raw_cost_critic"):
             models["cost_critic"] = self.alg._raw_cost_critic
         check_against_models(path, ckpt, models)
-        self.alg.load(ckpt, None, True)
+        if training:
+            check_resumable(path, ckpt)
+            self.alg.load(ckpt, None, True)
+        else:
+            load_for_evaluation(self.alg, ckpt)
         self.current_learning_iteration = ckpt["iter"]
         self.next_iteration = ckpt["iter"] + 1
         infos = ckpt.get("infos") if isinstance(ckpt.get("infos"), dict) else {}

@@ -6,6 +6,9 @@
   file, or one of another task, algorithm or network size, is a ``CheckpointError`` naming the file and the problem.
 * ``select_checkpoint`` walks a run's checkpoints newest first and falls back, with a one-line note per skipped file,
   to the newest one that passes, unless a checkpoint number was asked for explicitly.
+* An **evaluation-only** checkpoint (``rl/slim_checkpoint.py``) is a checkpoint without ``optimizer_state_dict``,
+  marked ``infos["evaluation_only"] = True``: it reads, plays and evaluates like a full one, and refuses to resume
+  training (``check_resumable``). Without the mark, a missing optimizer state is a damaged checkpoint.
 """
 
 from __future__ import annotations
@@ -21,11 +24,32 @@ from legged_badminton.errors import ConfigError, InputError
 
 CHECKPOINT_RE = re.compile(r"model_(\d+)\.pt")
 MODEL_KEYS = ("actor_state_dict", "critic_state_dict", "optimizer_state_dict")
+OPTIMIZER_KEYS = ("optimizer_state_dict", "rnd_optimizer_state_dict")
+"""What an evaluation-only checkpoint leaves out: state only a resumed training run reads."""
+EVALUATION_ONLY = "evaluation_only"
+"""The ``infos`` key (value True) that marks an evaluation-only checkpoint."""
 TRAIN_HINT = "python legged_badminton/train.py --task {task}"
 
 
 class CheckpointError(InputError):
     """A checkpoint file cannot be used: unreadable, incomplete, or made for another task/algorithm/network."""
+
+
+class EvaluationOnlyCheckpointError(CheckpointError):
+    """An evaluation-only checkpoint was given where training resumes (it has no optimizer state to continue)."""
+
+
+def is_evaluation_only(ckpt: dict) -> bool:
+    """Whether ``ckpt`` is marked evaluation-only (``infos["evaluation_only"] is True``)."""
+    infos = ckpt.get("infos")
+    return isinstance(infos, dict) and infos.get(EVALUATION_ONLY) is True
+
+
+def check_resumable(path: Path, ckpt: dict) -> None:
+    """Raise EvaluationOnlyCheckpointError if training cannot resume from ``ckpt`` (read from ``path``)."""
+    if is_evaluation_only(ckpt):
+        raise EvaluationOnlyCheckpointError(
+            f"{path} is an evaluation-only checkpoint (no optimizer state): it cannot resume training")
 
 
 @dataclass(frozen=True)
@@ -128,7 +152,8 @@ def read_checkpoint(path: Path, spec: CheckpointSpec | None = None) -> dict:
         raise CheckpointError(f"{path}: not a readable checkpoint (truncated or corrupt?): {reason[:200]}") from None
     if not isinstance(ckpt, dict):
         raise CheckpointError(f"{path}: not an rsl-rl checkpoint (a {type(ckpt).__name__}, expected a dict)")
-    missing = [k for k in (*MODEL_KEYS, "iter") if k not in ckpt]
+    required = [k for k in MODEL_KEYS if not (k in OPTIMIZER_KEYS and is_evaluation_only(ckpt))]
+    missing = [k for k in (*required, "iter") if k not in ckpt]
     if missing:
         raise CheckpointError(f"{path}: not an rsl-rl checkpoint, missing {missing}")
     if isinstance(ckpt["iter"], bool) or not isinstance(ckpt["iter"], int) or ckpt["iter"] < 0:
