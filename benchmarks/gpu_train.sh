@@ -4,10 +4,11 @@
 # Leaves in OUT_DIR: the newest checkpoint, the TensorBoard events file, train.log (MuJoCo-Warp's per-step overflow
 # warnings filtered), eval.json. EVAL_STEPS=0 skips the evaluations (about 110 s of a call on an H100: a call that
 # another training call follows on the same machine). With RESUME_LOGS_ROOT (a logs root holding <task>/<run>/model_N.pt, or the word
-# `committed` for resources/policies/<task>/) it resumes. Evaluating
-# 4096 envs costs about 0.1 s per step and command on an H100 (docs/gpu_runbook.md).
+# `committed` for resources/policies/<task>/) it resumes. EVAL_STEPS defaults to 1500 (15 s: whole episodes, so
+# falls per episode mean something). An evaluation of 4096 envs costs its env build and compile (30-50 s on an H100)
+# plus about 7 ms per step (fifth session of 2026-12-22, CUDA graphs).
 set -u
-TASK=$1; OUT=$2; BUDGET=$3; RESUME_ROOT=${4:-}; EVAL_STEPS=${5:-300}
+TASK=$1; OUT=$2; BUDGET=$3; RESUME_ROOT=${4:-}; EVAL_STEPS=${5:-1500}
 LOGS=/tmp/lb_logs
 mkdir -p "$LOGS" "$OUT"
 # RESUME_ROOT=committed: resume from the policy committed under resources/policies/<task>/ (train.py's fallback
