@@ -86,9 +86,8 @@ def rewards(impact_bodies: list[str] | None) -> dict[str, RewardTermCfg]:
         "stand_still": RewardTermCfg(rew.stand_still, weight=16.0, params={"sigma": 0.1}),
         "impact": RewardTermCfg(mdp.link_z_acc_l2, weight=-1e-5, params={"bodies": impact_bodies}),
         "joint_vel_limits": RewardTermCfg(mdp.joint_vel_limits, weight=-1.0),
-        # not in the paper. Rewards are scaled by dt: -200 made a fall cost 2, a 30th of one swing's 64, and the 7832
-        # policy fell in 5 % of its episodes rushing to far targets; -10000 (100 a fall) prices it like the 1-2
-        # swings a fall forfeits (docs/anymal_badminton.md, "Where we depart from the paper")
+        # not in the paper. Rewards are scaled by dt, so a fall costs weight / 100: priced like the one or two swings
+        # (64 each at best) that a fall forfeits (docs/anymal_badminton.md, "Where we depart from the paper")
         "termination": RewardTermCfg(mdp.termination, weight=-10000.0),
         # not in the paper, and it would work against the pitching behind active perception: off
         "base_orientation": RewardTermCfg(mdp.base_orientation_l2, weight=0.0),
