@@ -85,6 +85,14 @@ def make_env(num_envs: int = 16, device: str = "cpu", seed: int = 0, pool: int =
     """The task's env with the training randomization off, no reset noise, the robot at the court centre.
     ``velocity_limit`` [rad/s] / ``motor_constant`` [N m / sqrt(W)]: override the arm's (a what-if; None: the
     project's figures)."""
+    spec, cfg = env_cfg(num_envs, seed, pool, task, velocity_limit, motor_constant)
+    return spec.env_class(cfg, device=device)
+
+
+def env_cfg(num_envs: int = 16, seed: int = 0, pool: int = 16, task: str = "anymal_badminton",
+            velocity_limit: float | None = None, motor_constant: float | None = None):
+    """(task spec, validated config) of :func:`make_env`'s env, for scripts that change more of it before building
+    (benchmarks/swing_costs.py)."""
     from legged_badminton.envs import get_task
     from legged_badminton.robots.anymal_d_dynaarm import ARM_GROUP
     from legged_badminton.envs.badminton.config import with_trajectory_pool
@@ -105,7 +113,7 @@ def make_env(num_envs: int = 16, device: str = "cpu", seed: int = 0, pool: int =
     cfg.robot.actuators[ARM_GROUP] = group
     with_trajectory_pool(cfg, pool)
     cfg.validate()
-    return spec.env_class(cfg, device=device)
+    return spec, cfg
 
 
 @dataclasses.dataclass
