@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # One GPU training call of a task within a wall-clock budget, then the project's evaluation.
-#   [COMPILE_MODE=reduce-overhead] bash benchmarks/gpu_train.sh TASK OUT_DIR BUDGET_S [RESUME_LOGS_ROOT] [EVAL_STEPS]
+#   [COMPILE_MODE=reduce-overhead] [TRAIN_ARGS="..."] bash benchmarks/gpu_train.sh TASK OUT_DIR BUDGET_S [RESUME_LOGS_ROOT] [EVAL_STEPS]
+# TRAIN_ARGS: more train.py flags, e.g. TRAIN_ARGS="--resume_from_task anymal_badminton" with RESUME_LOGS_ROOT
+# `committed` starts a variant from the main task's committed policy.
 # Leaves in OUT_DIR: the newest checkpoint, the TensorBoard events file, train.log (MuJoCo-Warp's per-step overflow
 # warnings filtered), eval.json. EVAL_STEPS=0 skips the evaluations (about 110 s of a call on an H100: a call that
 # another training call follows on the same machine). With RESUME_LOGS_ROOT (a logs root holding <task>/<run>/model_N.pt, or the word
@@ -23,7 +25,7 @@ START=$(date +%s)
 # only a backstop: twice on 2026-12-22 a SIGINT from timeout ended train.py with no save (docs/gpu_runbook.md)
 PYTHONUNBUFFERED=1 timeout --signal=INT $((BUDGET + 60)) python legged_badminton/train.py --task "$TASK" \
   --seed 1 --max_iterations 100000 --max_wall_s "$BUDGET" --logs_root "$LOGS" $RES \
-  ${COMPILE_MODE:+--compile_mode "$COMPILE_MODE"} 2>&1 \
+  ${COMPILE_MODE:+--compile_mode "$COMPILE_MODE"} ${TRAIN_ARGS:-} 2>&1 \
   | grep --line-buffered -v "iterations limit reached\|To disable the print warning" > "$OUT/train.log"
 echo "train exit ${PIPESTATUS[0]} after $(( $(date +%s) - START )) s" | tee -a "$OUT/train.log"
 RUN=$(ls -td "$LOGS"/"$TASK"/*/ | head -1)

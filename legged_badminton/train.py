@@ -16,7 +16,7 @@ if __package__ in (None, ""):  # run as a script: make the repository importable
 from legged_badminton import REPO_ROOT
 from legged_badminton.errors import ConfigError
 from legged_badminton.rl import distributed
-from legged_badminton.rl.loading import build_env, build_runner, choose_checkpoint
+from legged_badminton.rl.loading import build_env, build_runner, choose_checkpoint, resume_source
 from legged_badminton.rl.stop import GracefulStop
 from legged_badminton.utils.atomic import check_output_dir
 from legged_badminton.utils.checkpoint import check_resumable
@@ -45,6 +45,9 @@ def main(argv=None) -> TrainResult:
     if (args.load_run is not None or args.checkpoint is not None) and not args.resume:
         raise ConfigError("--load_run/--checkpoint choose the checkpoint to resume from, but --resume is not set "
                           "(add --resume, or drop them to start a new run)")
+    if args.resume_from_task is not None and not args.resume:
+        raise ConfigError(f"--resume_from_task {args.resume_from_task}: chooses the task to resume from, but --resume "
+                          "is not set")
     world = distributed.world_from_env(args.distributed)
     say = note if world.is_main else (lambda message: None)
     for line in cli_notes(args):
@@ -64,8 +67,9 @@ def main(argv=None) -> TrainResult:
 def _train(args, argv, world, say, spec, env_cfg, train_cfg, device, started: float) -> TrainResult:
     resume = None
     if train_cfg.resume:  # chosen and checked before the env exists and before the new run dir does
-        resume = choose_checkpoint(args.logs_root, spec.name, train_cfg, lambda m: say(f"[train] {m}"), world,
-                                   flag="--resume")
+        source, source_cfg = resume_source(spec.name, train_cfg, getattr(args, "resume_from_task", None))
+        resume = choose_checkpoint(args.logs_root, source, source_cfg, lambda m: say(f"[train] {m}"), world,
+                                   flag="--resume_from_task" if source != spec.name else "--resume")
         check_resumable(*resume)  # an evaluation-only checkpoint has no optimizer state to continue
     seed_everything(train_cfg.seed)
     say(f"[train] task={spec.name} device={device} num_envs={env_cfg.num_envs} iterations={train_cfg.max_iterations} "

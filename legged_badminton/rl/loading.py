@@ -3,6 +3,7 @@ the env with a progress line, and build the project's runner around it."""
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from pathlib import Path
 
@@ -24,6 +25,18 @@ def checkpoint_spec(task: str, train_cfg) -> CheckpointSpec:
                           actor_hidden_dims=tuple(train_cfg.actor_hidden_dims),
                           critic_hidden_dims=tuple(train_cfg.critic_hidden_dims),
                           needs_cost_critic=isinstance(cls, type) and issubclass(cls, NP3O))
+
+
+def resume_source(task: str, train_cfg, from_task: str | None):
+    """(task, train config) whose checkpoints a resume searches: ``task``'s own, or with ``from_task`` that task's
+    (its experiment's runs, else its committed policy). The networks must still match ``train_cfg``'s."""
+    if from_task is None or from_task == task:
+        return task, train_cfg
+    from legged_badminton.envs import get_task
+
+    source = copy.copy(train_cfg)
+    source.experiment_name = get_task(from_task).train_cfg().experiment_name
+    return from_task, source
 
 
 def choose_checkpoint(logs_root: str | Path, task: str, train_cfg, note: Callable[[str], None],

@@ -131,6 +131,9 @@ def make_parser(description: str, kind: str = "train", prog: str | None = None) 
     if kind == "train":
         add_flag(p, "--max_iterations", type=int_in(0), help="training iterations")
         add_flag(p, "--resume", action="store_true", help="continue from a checkpoint (see --load_run/--checkpoint)")
+        add_flag(p, "--resume_from_task",
+                 help="with --resume: start from a checkpoint of this other task (its runs under logs/, else its "
+                      "committed policy; the same networks), e.g. a reward variant continued from the main task")
         add_flag(p, "--run_name", help="suffix of the new run directory")
         add_flag(p, "--max_wall_s", type=finite_float(0.0),
                  help="wall-clock budget in seconds from the start of train.py: the iteration under way when it runs "
