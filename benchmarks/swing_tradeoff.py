@@ -62,7 +62,8 @@ SWING_TERMS = {"position": "ee_pos_tracking", "orientation": "ee_orientation_tra
 
 # ------------------------------------------------------------------------------------------------ the landscape
 def reward_landscape(dp, dT, u, v_cmd, speeds=SPEEDS, *, w_p=6400.0, sigma_p=0.1, w_v=1200.0, sigma_v=100.0,
-                     w_q=1200.0, r_q=1.0, timing="continuous", dt=0.01, relative=False, phases=PHASES):
+                     w_q=1200.0, r_q=1.0, timing="continuous", dt=0.01, relative=False, phases=PHASES,
+                     time_window_s=0.0):
     """Expected single-step swing reward of an idealized swing, per speed.
 
     ``dp`` (K, 3): perceived - true interception point [m]; ``dT`` (K,): perceived - true interception time [s];
@@ -74,7 +75,9 @@ def reward_landscape(dp, dT, u, v_cmd, speeds=SPEEDS, *, w_p=6400.0, sigma_p=0.1
     p_hat + s u (T - T_hat) and misses by |dp - s u dT|; ``timing``: "continuous" (the pass at T_hat), "grid"
     (phased to the control step nearest T_hat: T is on the grid, so dT becomes dt round(dT / dt)) or "phase" (the
     pass at an unknown phase within a step: dT + dt (j + 0.5) / phases - dt / 2, j < phases, averaged). The
-    velocity error is |s u - v_cmd|; the face term is the constant w_q r_q.
+    velocity error is |s u - v_cmd|; the face term is the constant w_q r_q. ``time_window_s`` > 0 scores the
+    position as anymal_badminton_swing_window does: the distance from the target to the straight path through the
+    sweet spot at T with velocity s u, within +-time_window_s (``rewards.path_distance``, along_weight 0).
 
     Returns a dict of (S,) arrays: ``position``, ``orientation``, ``velocity`` (means of w / (1 + ...)), ``total``,
     ``position_error_median`` [m] and ``speed`` (the speeds, or with ``relative`` the mean absolute speed)."""
@@ -102,7 +105,13 @@ def reward_landscape(dp, dT, u, v_cmd, speeds=SPEEDS, *, w_p=6400.0, sigma_p=0.1
         offsets = dT[None, :] + ph[:, None]  # (P, K)
     # (S, P, K, 3): the sweet spot at T minus the true target
     miss = dp[None, None] - speed[:, None, :, None] * u[None, None] * offsets[None, :, :, None]
-    pos_err = np.linalg.norm(miss, axis=-1)  # (S, P, K)
+    if time_window_s > 0.0:  # the path p + v tau, |tau| <= window, against the target (the origin of ``miss``)
+        vel = speed[:, None, :, None] * u[None, None]  # (S, 1, K, 3)
+        speed2 = np.maximum((vel * vel).sum(-1), 1e-12)
+        tau = np.clip(-(miss * vel).sum(-1) / speed2, -time_window_s, time_window_s)
+        pos_err = np.linalg.norm(miss + vel * tau[..., None], axis=-1)  # (S, P, K)
+    else:
+        pos_err = np.linalg.norm(miss, axis=-1)  # (S, P, K)
     r_p = (w_p / (1.0 + pos_err / sigma_p)).mean(axis=(1, 2))
     vel_err = np.linalg.norm(speed[..., None] * u[None] - v_cmd[None], axis=-1)  # (S, K)
     r_v = (w_v / (1.0 + vel_err ** 2 / sigma_v)).mean(axis=1)
@@ -343,7 +352,8 @@ def task_weights(env) -> dict:
         raise ConfigError(f"the task has no swing reward term(s) {missing}")
     p, q, v = (rw[n] for n in SWING_TERMS.values())  # the face term's sigma does not enter (a constant here)
     return {"w_p": float(p.weight), "sigma_p": float(p.params.get("sigma", 0.1)), "w_v": float(v.weight),
-            "sigma_v": float(v.params.get("sigma", 100.0)), "w_q": float(q.weight)}
+            "sigma_v": float(v.params.get("sigma", 100.0)), "w_q": float(q.weight),
+            "time_window_s": float(p.params.get("time_window_s", 0.0))}
 
 
 def samples_at(data: dict, j: int) -> dict:
@@ -405,7 +415,8 @@ def table(perc: list[dict], rew: dict, land: dict, weights: dict) -> str:
               f"racket speed at T p50 {rew['racket_speed_at_T_mps']['p50']:.2f} m/s (commanded p50 "
               f"{rew['commanded_speed_mps']['p50']:.1f}); reach error p50 {rew['position_error_at_T_m']['p50']:.3f} m",
               "", f"landscape (ideal swing through the perceived target; sigma_p {weights['sigma_p']}, sigma_v "
-                  f"{weights['sigma_v']}): expected r_p + r_q + r_v",
+                  f"{weights['sigma_v']}, position over the path within +-{weights.get('time_window_s', 0.0)} s of "
+                  f"T): expected r_p + r_q + r_v",
               "  (absolute: one speed s for every swing; relative: each swing at a fraction f of its command)",
               "  lead   samples      timing       s=0    s=4   s=10   s=19  best s | f=0.5    f=1  best f (gain %, "
               "rises from 0)"]
@@ -457,6 +468,9 @@ def main(argv=None):
     add_flag(p, "--bootstrap", type=int_in(0), default=200, help="resamples for the optimal speed's interval")
     add_flag(p, "--landscape_lead", type=finite_float(0.0), default=0.01,
              help="the lead [s] whose errors the sigma and timing scans use (0.01: T - dt, the last estimate)")
+    add_flag(p, "--time_window_s", type=finite_float(0.0),
+             help="score the landscape's position reward over the racket's path within +-this of T "
+                  "(anymal_badminton_swing_window's reward; default: the task's own, 0 for the paper's)")
     add_flag(p, "--json", help="write the numbers here")
     add_flag(p, "--verbose", action="store_true", help="Warp's per-module load lines")
     args = p.parse_args(argv)
@@ -475,6 +489,8 @@ def main(argv=None):
     actor, iteration = load_actor(env, spec.name, train_cfg, ckpt, args.device)
     dt = env.dt
     weights = task_weights(env)
+    if args.time_window_s is not None:
+        weights["time_window_s"] = args.time_window_s
     t1 = time.time()
     data = collect(env, actor, args.steps)
     t2 = time.time()

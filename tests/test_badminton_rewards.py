@@ -33,6 +33,50 @@ def test_ee_pos_tracking_fires_at_T_only():
     assert r.tolist() == pytest.approx([1 / (1 + 0.05 / 0.1), 0.0])
 
 
+def test_path_distance_forgives_the_miss_along_the_path_within_the_window():
+    target = torch.zeros(4, 3)
+    pos = torch.tensor([[0.3, 0.05, 0.0], [0.3, 0.05, 0.0], [0.03, 0.04, 0.0], [0.3, 0.05, 0.0]])
+    vel = torch.tensor([[-10.0, 0.0, 0.0], [-10.0, 0.0, 0.0], [0.0, 0.0, 0.0], [-5.0, 0.0, 0.0]])
+    d = rew.path_distance(target, pos, vel, 0.03)
+    # passes 5 cm beside the target 0.03 s after T: only the 5 cm across the path count
+    assert d[0].item() == pytest.approx(0.05)
+    assert d[2].item() == pytest.approx(0.05)  # parked: the distance at T, as in the paper
+    # at 5 m/s the window reaches 0.15 m of the 0.3 m: the closest point is 0.15 m short and 5 cm beside
+    assert d[3].item() == pytest.approx(math.hypot(0.15, 0.05))
+    # the miss along the path counted in full: the distance at T again (the closest point lies inside the window)
+    full = rew.path_distance(target, pos, vel, 0.03, along_weight=1.0)
+    assert full[:3].tolist() == pytest.approx(torch.linalg.vector_norm(pos - target, dim=-1)[:3].tolist())
+    half = rew.path_distance(target[:1], pos[:1], vel[:1], 0.03, along_weight=0.5)
+    assert half.item() == pytest.approx(math.hypot(0.05, 0.15))
+
+
+def test_ee_pos_tracking_with_a_time_window_scores_the_path_at_T_only():
+    swing = _swing([True, False], pos_err=0.3)
+    swing.swing_target_pos = torch.zeros(2, 3)
+    swing.swing_ee_pos = torch.tensor([[0.3, 0.05, 0.0], [0.0, 0.0, 0.0]])
+    swing.swing_ee_vel = torch.tensor([[-10.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    env = _env(commands={"swing": swing})
+    assert rew.ee_pos_tracking(env, sigma=0.1, time_window_s=0.03).tolist() == pytest.approx([1 / 1.5, 0.0])
+    assert rew.ee_pos_tracking(env, sigma=0.1).tolist() == pytest.approx([1 / 4.0, 0.0])  # the paper's: 0.3 m at T
+
+
+def test_the_swing_window_task_changes_only_the_position_reward():
+    from legged_badminton.envs import get_task
+    from legged_badminton.errors import ConfigError
+    from legged_badminton.tasks import anymal_badminton_swing_window as sw
+
+    main, var = (get_task(n).env_cfg() for n in ("anymal_badminton", sw.NAME))
+    assert var.rewards["ee_pos_tracking"].params == {**main.rewards["ee_pos_tracking"].params,
+                                                     "time_window_s": 0.03, "along_weight": 0.0}
+    assert {k: t for k, t in var.rewards.items() if k != "ee_pos_tracking"} == \
+        {k: t for k, t in main.rewards.items() if k != "ee_pos_tracking"}
+    assert get_task(sw.NAME).train_cfg().experiment_name == sw.NAME
+    with pytest.raises(ConfigError, match=r"time_window_s: expected > 0 s, got 0.0"):
+        sw.with_swing_window(main, window_s=0.0)
+    with pytest.raises(ConfigError, match=r"along_weight: expected 0..1, got 2"):
+        sw.with_swing_window(main, along_weight=2)
+
+
 def test_ee_orientation_tracking_is_the_squared_cosine_distance():
     angle = math.radians(60)
     env = _env(commands={"swing": _swing([True, False], cos=math.cos(angle))})
@@ -109,15 +153,21 @@ def test_collision_counts_probe_points():
     assert mdp.collision(env).tolist() == [2.0, 0.0]
 
 
-def test_swing_rewards_fire_once_per_swing_in_the_env():
+@pytest.mark.parametrize("window", [0.0, 0.03], ids=["paper", "swing_window"])
+def test_swing_rewards_fire_once_per_swing_in_the_env(window):
     """In the real env: ee_pos/orientation/velocity contribute weight x dt x the formula at the swing step only,
-    computed from the racket's state at that step."""
+    computed from the racket's state at that step (with a time window: the position term over the racket's path,
+    anymal_badminton_swing_window's reward)."""
     from test_badminton_env import small_badminton_cfg
 
     from legged_badminton.envs import get_task
     from legged_badminton.envs.badminton.swing_command import racket_normal
 
+    from legged_badminton.tasks.anymal_badminton_swing_window import with_swing_window
+
     cfg = small_badminton_cfg(2, standing_ratio=0.0, first_swing_s=(0.3, 0.3), swing_interval_s=(0.2, 0.2))
+    if window:
+        with_swing_window(cfg, window)
     env = get_task("anymal_badminton").env_class(cfg, device="cpu")
     swing, w = env.command("swing"), {k: t.weight * env.dt for k, t in env.reward_terms.items()}
     events = 0
@@ -133,7 +183,8 @@ def test_swing_rewards_fire_once_per_swing_in_the_env():
             continue
         events += int(ev.sum())
         assert step in (30, 50)  # first swing at 0.3 s, the next 0.2 s later
-        p_err = (env.ee_pos_w - target[0]).norm(dim=-1)
+        p_err = (rew.path_distance(target[0], env.ee_pos_w, env.ee_vel_w, window) if window
+                 else (env.ee_pos_w - target[0]).norm(dim=-1))
         v_err = (env.ee_vel_w - target[1]).norm(dim=-1)
         d = 1 - (racket_normal(env) * target[2]).sum(-1)
         torch.testing.assert_close(inc["ee_pos_tracking"], w["ee_pos_tracking"] * ev / (1 + p_err / 0.1))

@@ -154,7 +154,7 @@ def test_env_config_errors_name_the_field():
     c = fresh(); c.terrain.resolution = 0; cases.append((c, r"env.terrain.resolution"))
     c = fresh(); c.domain_rand.friction_range = (1.25, 0.5); cases.append((c, r"env.domain_rand.friction_range: expected \(low, high\)"))
     c = fresh(); c.domain_rand.actuators["arm"] = ActuatorRandCfg(armature=(1.2, 0.8)); cases.append((c, r"env.domain_rand.actuators.arm.armature"))
-    c = fresh(); c.rewards["ee_pos_tracking"].params = {"sigmaa": 0.1}; cases.append((c, r"env.rewards.ee_pos_tracking.params: \['sigmaa'\] not accepted by ee_pos_tracking\(env, sigma, command\)"))
+    c = fresh(); c.rewards["ee_pos_tracking"].params = {"sigmaa": 0.1}; cases.append((c, r"env.rewards.ee_pos_tracking.params: \['sigmaa'\] not accepted by ee_pos_tracking\(env, sigma, command, time_window_s, along_weight\)"))
     c = fresh(); c.observations["policy"].terms["joint_vel"].scale = None; cases.append((c, r"env.observations.policy.joint_vel.scale"))
     c = fresh(); c.init_state.yaw = -1.0; cases.append((c, r"env.init_state"))
     c = fresh(); c.torch_compile_mode = "reduce_overhead"; cases.append((c, r"env.torch_compile_mode: expected 'auto' or 'default' or 'reduce-overhead', got 'reduce_overhead'"))

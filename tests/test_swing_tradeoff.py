@@ -39,6 +39,19 @@ def test_a_large_timing_error_makes_parking_optimal():
     assert bench.best_speed(bench.reward_landscape(**_samples(4, dT), **{**W, "sigma_p": 5.0}))[0] >= 10.0
 
 
+def test_a_time_window_on_the_path_makes_the_fast_swing_optimal_again():
+    """anymal_badminton_swing_window's position reward: the timing errors of the parking test fall within +-0.05 s,
+    so a pass along the swing direction scores the perpendicular miss only (zero here) at any speed."""
+    dT = np.array([-0.05, -0.02, 0.02, 0.05])
+    land = bench.reward_landscape(**_samples(4, dT), **W, time_window_s=0.05)
+    assert np.allclose(land["position"], 6400.0)
+    assert bench.best_speed(land)[0] == 19.0 and np.all(np.diff(land["total"]) > 0)
+    # a window shorter than the errors forgives only its part: |dT| - window along the path at speed s
+    short = bench.reward_landscape(**_samples(4, dT), speeds=[10.0], **W, time_window_s=0.02)
+    miss = 10.0 * np.clip(np.abs(dT) - 0.02, 0.0, None)
+    assert short["position"][0] == pytest.approx(np.mean(6400.0 / (1.0 + miss / 0.1)))
+
+
 def test_exact_values_of_one_sample():
     # perceived point 0.1 m ahead along the swing, perceived time 10 ms late: a 10 m/s pass cancels the point error
     smp = {"dp": [[0.1, 0.0, 0.0]], "dT": [0.01], "u": [[2.0, 0.0, 0.0]], "v_cmd": [[10.0, 0.0, 0.0]]}

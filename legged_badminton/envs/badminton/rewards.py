@@ -13,10 +13,33 @@ import torch
 from legged_badminton.utils.math import yaw_from_quat
 
 
-def ee_pos_tracking(env, sigma: float = 0.1, command: str = "swing") -> torch.Tensor:
-    """delta(t - T) / (1 + ||p*_EE - p_EE|| / sigma_p)."""
+def ee_pos_tracking(env, sigma: float = 0.1, command: str = "swing", time_window_s: float = 0.0,
+                    along_weight: float = 0.0) -> torch.Tensor:
+    """delta(t - T) / (1 + d / sigma_p). The paper's d is ||p*_EE - p_EE|| at T (``time_window_s`` 0, the default).
+
+    ``time_window_s`` > 0 (ours, off by default: docs/swing_timing.md, option 1) scores the racket's *path* instead:
+    d is the distance from the target to the sweet spot's straight path p + v tau, |tau| <= time_window_s, through
+    its position and velocity at T (:func:`path_distance`). A parked racket scores as in the paper; a fast one is not
+    punished for passing the target a few milliseconds off T, the perceived time's error, which otherwise makes
+    parking the optimum. ``along_weight`` keeps part of the miss along the path (1: about the paper's d)."""
     c = env.command(command)
-    return c.swing_event.float() / (1.0 + c.swing_pos_error / sigma)
+    if time_window_s > 0.0:
+        d = path_distance(c.swing_target_pos, c.swing_ee_pos, c.swing_ee_vel, time_window_s, along_weight)
+    else:
+        d = c.swing_pos_error
+    return c.swing_event.float() / (1.0 + d / sigma)
+
+
+def path_distance(target: torch.Tensor, pos: torch.Tensor, vel: torch.Tensor, window_s: float,
+                  along_weight: float = 0.0) -> torch.Tensor:
+    """sqrt(perp^2 + (along_weight * along)^2) for the closest point p + v tau* of the path p + v tau,
+    |tau| <= window_s, to ``target``: perp its distance to the target, along = |v| |tau*| how far along the path it
+    lies from p. (N, 3) inputs. With along_weight 1 and tau* inside the window it is ||target - p||, by Pythagoras."""
+    speed2 = (vel * vel).sum(-1)
+    tau = (((target - pos) * vel).sum(-1) / speed2.clamp_min(1e-12)).clamp(-window_s, window_s)
+    perp = torch.linalg.vector_norm(target - (pos + vel * tau[:, None]), dim=-1)
+    along = torch.sqrt(speed2) * tau.abs()
+    return torch.sqrt(perp * perp + (along_weight * along) ** 2)
 
 
 def ee_orientation_tracking(env, sigma: float = 1.0, command: str = "swing") -> torch.Tensor:
