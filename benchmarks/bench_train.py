@@ -112,7 +112,7 @@ def _timed_learn(runner, iterations: int, device: str) -> float:
 
 
 def bench(task: str, num_envs: int | None, iterations: int, warmup: int, device: str | None, seed: int,
-          compile_mode: str | None = None) -> dict:
+          compile_mode: str | None = None, model_compile: str | None = None) -> dict:
     from types import SimpleNamespace
 
     from legged_badminton.rl.loading import build_env, build_runner
@@ -120,7 +120,7 @@ def bench(task: str, num_envs: int | None, iterations: int, warmup: int, device:
 
     configure_warp_output(False)
     args = SimpleNamespace(task=task, num_envs=num_envs, device=device, seed=seed, max_iterations=None,
-                           compile_mode=compile_mode)
+                           compile_mode=compile_mode, model_compile=model_compile)
     spec, env_cfg, train_cfg, device = build_cfgs(args)
     train_cfg.save_interval = 10**9  # no checkpoint inside the timed windows (training saves every 50: amortized)
     seed_everything(train_cfg.seed)
@@ -151,6 +151,7 @@ def bench(task: str, num_envs: int | None, iterations: int, warmup: int, device:
     return {
         "task": spec.name,
         "compile_mode": getattr(env, "torch_compile_mode", None),  # as resolved for the device
+        "model_compile": train_cfg.model_compile,
         "algorithm": train_cfg.algorithm.class_name, "num_envs": env.num_envs,
         "num_steps_per_env": train_cfg.num_steps_per_env, "iterations": iterations, "warmup_iterations": warmup,
         "env_build_s": round(build_s, 2), "warmup_s": round(warmup_s, 2),
@@ -169,7 +170,8 @@ def bench(task: str, num_envs: int | None, iterations: int, warmup: int, device:
 
 def format_table(r: dict) -> str:
     lines = [f"{r['task']} ({r['algorithm'].rsplit(':', 1)[-1]}), {r['num_envs']} envs x {r['num_steps_per_env']} "
-             f"steps, {r['iterations']} iterations on {r['device']}",
+             f"steps, {r['iterations']} iterations on {r['device']} (env stages: {r.get('compile_mode')}, models "
+             f"compiled: {r.get('model_compile') or 'no'})",
              f"end to end: {r['end_to_end']['env_steps_per_s']:,} env-steps/s "
              f"({r['end_to_end']['iteration_ms']:.1f} ms per iteration)",
              f"split (synchronized per phase): {r['split']['env_steps_per_s']:,} env-steps/s",
@@ -189,9 +191,12 @@ def main(argv=None) -> dict:
     add_flag(p, "--seed", type=SEED, default=1)
     add_flag(p, "--json", help="also write the result here")
     add_compile_mode_flag(p)
+    add_flag(p, "--model_compile", choices=("default", "max-autotune-no-cudagraphs"),
+             help="torch.compile the actor and critics (TrainCfg.model_compile; default: not compiled)")
     args = p.parse_args(argv)
     out = check_output_file(args.json, "--json") if args.json else None
-    result = bench(args.task, args.num_envs, args.iterations, args.warmup, args.device, args.seed, args.compile_mode)
+    result = bench(args.task, args.num_envs, args.iterations, args.warmup, args.device, args.seed, args.compile_mode,
+                   args.model_compile)
     print(format_table(result))
     if out is not None:
         atomic_write_text(out, json.dumps(result, indent=2) + "\n")

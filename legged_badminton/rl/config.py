@@ -64,6 +64,9 @@ def constructor_parameters(cls) -> set[str] | None:
     return None
 
 
+# TrainCfg.model_compile: the torch.compile modes rsl-rl accepts for its models (None: not compiled)
+MODEL_COMPILE_MODES = (None, "default", "max-autotune-no-cudagraphs")
+
 @dataclass
 class AlgorithmCfg:
     class_name: str = "legged_badminton.rl.ppo:PPO"
@@ -159,6 +162,10 @@ class TrainCfg:
     # per step). The env guards that itself: a world that is non-finite or runs away terminates, its reward is
     # dropped and its solver state is cleared (LeggedEnv._diverged), so the check only costs time.
     check_for_nan: bool = False
+    # torch.compile the actor and the critics (rsl-rl's torch_compile_mode): None (off), "default" or
+    # "max-autotune-no-cudagraphs". The update is launch-bound (docs/performance.md); rsl-rl rejects the CUDA-graph
+    # modes, since its models are called with several batch shapes whose outputs are kept
+    model_compile: str | None = None
 
     def __post_init__(self):
         self.validate(resolve=False)
@@ -193,6 +200,9 @@ class TrainCfg:
                         for v in self.obs_groups.values())):
             raise ConfigError(f"train.obs_groups: expected {{'actor': [group, ...], 'critic': [group, ...]}}, "
                               f"got {self.obs_groups!r}")
+        if self.model_compile not in MODEL_COMPILE_MODES:
+            raise ConfigError(f"train.model_compile: expected one of {list(MODEL_COMPILE_MODES)}, got "
+                              f"{self.model_compile!r}")
         self._validate_logger(resolve)
         self.algorithm.validate(resolve)
 
@@ -235,6 +245,7 @@ class TrainCfg:
             "run_name": self.run_name,
             "logger": self.logger,
             "check_for_nan": self.check_for_nan,
+            "torch_compile_mode": self.model_compile,
             "algorithm": alg,
             "actor": {
                 "class_name": "MLPModel",

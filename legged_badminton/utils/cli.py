@@ -131,6 +131,8 @@ def make_parser(description: str, kind: str = "train", prog: str | None = None) 
     if kind == "train":
         add_flag(p, "--max_iterations", type=int_in(0), help="training iterations")
         add_flag(p, "--resume", action="store_true", help="continue from a checkpoint (see --load_run/--checkpoint)")
+        add_flag(p, "--model_compile", choices=("default", "max-autotune-no-cudagraphs"),
+                 help="torch.compile the actor and critics (TrainCfg.model_compile; default: not compiled)")
         add_flag(p, "--resume_from_task",
                  help="with --resume: start from a checkpoint of this other task (its runs under logs/, else its "
                       "committed policy; the same networks), e.g. a reward variant continued from the main task")
@@ -197,6 +199,8 @@ def build_cfgs(args, rank: int = 0, device: str | None = None) -> tuple:
         env_cfg.num_envs = args.num_envs
     if getattr(args, "compile_mode", None) is not None:
         env_cfg.torch_compile_mode = args.compile_mode
+    if getattr(args, "model_compile", None) is not None:
+        train_cfg.model_compile = args.model_compile
     if getattr(args, "seed", None) is not None:
         env_cfg.seed = args.seed
         train_cfg.seed = args.seed
