@@ -67,7 +67,7 @@ def test_the_swing_window_task_changes_only_the_position_reward():
 
     main, var = (get_task(n).env_cfg() for n in ("anymal_badminton", sw.NAME))
     assert var.rewards["ee_pos_tracking"].params == {**main.rewards["ee_pos_tracking"].params,
-                                                     "time_window_s": 0.03, "along_weight": 0.0}
+                                                     "time_window_s": 0.02, "along_weight": 0.0}
     assert {k: t for k, t in var.rewards.items() if k != "ee_pos_tracking"} == \
         {k: t for k, t in main.rewards.items() if k != "ee_pos_tracking"}
     assert get_task(sw.NAME).train_cfg().experiment_name == sw.NAME

@@ -1,7 +1,7 @@
 """anymal_badminton_swing_window: the paper's task with a timing-tolerant EE position reward (ours, an experiment).
 
 The single-step position reward scores the sweet spot at the one control step T, so a racket that passes the
-target at speed a few milliseconds off T (the perceived time's error: 5.6 ms median at T - dt) misses by
+target at speed a few milliseconds off T (the perceived time's error: 2-6 ms median at T - dt) misses by
 speed x error and loses more position reward than the velocity reward pays; parking at the target is then the
 optimum, and the policy parks (docs/swing_timing.md, measurements and "Options, ranked", option 1). Here the
 position reward scores the distance from the target to the racket's straight path within +-SWING_WINDOW_S of T
@@ -16,8 +16,9 @@ from legged_badminton.envs.registry import register
 from legged_badminton.errors import ConfigError
 from legged_badminton.tasks import anymal_badminton as main_task
 
-# +-3 control steps: the measured p95 of the perceived time's error (docs/swing_timing.md)
-SWING_WINDOW_S = 0.03
+# +-2 control steps: on the measured perception errors nearly all of +-30 ms's gain, the smaller departure
+# (docs/swing_timing.md, "At 7832, and option 1 on the landscape")
+SWING_WINDOW_S = 0.02
 # the miss along the path is forgiven within the window; only the miss across it counts
 ALONG_WEIGHT = 0.0
 NAME = "anymal_badminton_swing_window"
