@@ -34,8 +34,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import torch  # noqa: E402
 
 from legged_badminton.utils.atomic import atomic_write_text, check_output_file  # noqa: E402
-from legged_badminton.utils.cli import (Parser, SEED, add_compile_mode_flag, add_flag, build_cfgs,  # noqa: E402
-                                        int_in, run_cli, seed_everything)
+from legged_badminton.utils.cli import (Parser, SEED, add_compile_mode_flag, add_flag,  # noqa: E402
+                                        add_model_compile_flag, build_cfgs, int_in, run_cli, seed_everything)
 
 PHASES = ("env_step", "act", "process_env_step", "logger_step", "returns", "update", "log")
 
@@ -191,8 +191,7 @@ def main(argv=None) -> dict:
     add_flag(p, "--seed", type=SEED, default=1)
     add_flag(p, "--json", help="also write the result here")
     add_compile_mode_flag(p)
-    add_flag(p, "--model_compile", choices=("default", "max-autotune-no-cudagraphs"),
-             help="torch.compile the actor and critics (TrainCfg.model_compile; default: not compiled)")
+    add_model_compile_flag(p)
     args = p.parse_args(argv)
     out = check_output_file(args.json, "--json") if args.json else None
     result = bench(args.task, args.num_envs, args.iterations, args.warmup, args.device, args.seed, args.compile_mode,

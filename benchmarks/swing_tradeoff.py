@@ -105,11 +105,14 @@ def reward_landscape(dp, dT, u, v_cmd, speeds=SPEEDS, *, w_p=6400.0, sigma_p=0.1
         offsets = dT[None, :] + ph[:, None]  # (P, K)
     # (S, P, K, 3): the sweet spot at T minus the true target
     miss = dp[None, None] - speed[:, None, :, None] * u[None, None] * offsets[None, :, :, None]
-    if time_window_s > 0.0:  # the path p + v tau, |tau| <= window, against the target (the origin of ``miss``)
-        vel = speed[:, None, :, None] * u[None, None]  # (S, 1, K, 3)
-        speed2 = np.maximum((vel * vel).sum(-1), 1e-12)
-        tau = np.clip(-(miss * vel).sum(-1) / speed2, -time_window_s, time_window_s)
-        pos_err = np.linalg.norm(miss + vel * tau[..., None], axis=-1)  # (S, P, K)
+    if time_window_s > 0.0:  # the task's own formula: the path p + v tau against the target (``miss``'s origin)
+        import torch
+
+        from legged_badminton.envs.badminton.rewards import path_distance
+
+        vel = speed[:, None, :, None] * u[None, None]  # (S, 1, K, 3), broadcast over the phases
+        pos_err = path_distance(torch.zeros(3, dtype=torch.float64), torch.from_numpy(miss), torch.from_numpy(vel),
+                                time_window_s).numpy()  # (S, P, K)
     else:
         pos_err = np.linalg.norm(miss, axis=-1)  # (S, P, K)
     r_p = (w_p / (1.0 + pos_err / sigma_p)).mean(axis=(1, 2))

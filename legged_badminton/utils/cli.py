@@ -117,6 +117,14 @@ def add_compile_mode_flag(p, default: str | None = None) -> None:
                   "graphs; auto: reduce-overhead on CUDA" + ("; default: the task's)" if default is None else ")"))
 
 
+def add_model_compile_flag(p) -> None:
+    """``--model_compile``: ``TrainCfg.model_compile``, torch.compile of the actor and critics (default: off)."""
+    from legged_badminton.rl.config import MODEL_COMPILE_MODES
+
+    add_flag(p, "--model_compile", choices=[m for m in MODEL_COMPILE_MODES if m is not None],
+             help="torch.compile the actor and critics (TrainCfg.model_compile; default: not compiled)")
+
+
 def make_parser(description: str, kind: str = "train", prog: str | None = None) -> Parser:
     """The shared flags of ``train`` (also ``--max_iterations --resume --distributed``), ``play`` and ``evaluate``."""
     if kind not in ("train", "play", "evaluate"):
@@ -131,8 +139,7 @@ def make_parser(description: str, kind: str = "train", prog: str | None = None) 
     if kind == "train":
         add_flag(p, "--max_iterations", type=int_in(0), help="training iterations")
         add_flag(p, "--resume", action="store_true", help="continue from a checkpoint (see --load_run/--checkpoint)")
-        add_flag(p, "--model_compile", choices=("default", "max-autotune-no-cudagraphs"),
-                 help="torch.compile the actor and critics (TrainCfg.model_compile; default: not compiled)")
+        add_model_compile_flag(p)
         add_flag(p, "--resume_from_task",
                  help="with --resume: start from a checkpoint of this other task (its runs under logs/, else its "
                       "committed policy; the same networks), e.g. a reward variant continued from the main task")

@@ -34,10 +34,11 @@ def path_distance(target: torch.Tensor, pos: torch.Tensor, vel: torch.Tensor, wi
                   along_weight: float = 0.0) -> torch.Tensor:
     """sqrt(perp^2 + (along_weight * along)^2) for the closest point p + v tau* of the path p + v tau,
     |tau| <= window_s, to ``target``: perp its distance to the target, along = |v| |tau*| how far along the path it
-    lies from p. (N, 3) inputs. With along_weight 1 and tau* inside the window it is ||target - p||, by Pythagoras."""
+    lies from p. (..., 3) inputs that broadcast. With along_weight 1 and tau* inside the window it is ||target - p||,
+    by Pythagoras."""
     speed2 = (vel * vel).sum(-1)
     tau = (((target - pos) * vel).sum(-1) / speed2.clamp_min(1e-12)).clamp(-window_s, window_s)
-    perp = torch.linalg.vector_norm(target - (pos + vel * tau[:, None]), dim=-1)
+    perp = torch.linalg.vector_norm(target - (pos + vel * tau[..., None]), dim=-1)
     along = torch.sqrt(speed2) * tau.abs()
     return torch.sqrt(perp * perp + (along_weight * along) ** 2)
 
